@@ -54,7 +54,10 @@ class CPFAParams(Frozen):
 
 #: GA bounds per parameter, in PARAM_NAMES order (spec/cpfa.md).
 PARAM_BOUNDS: dict[str, tuple[float, float]] = {
-    name: (float(CPFAParams.model_fields[name].metadata[0].ge), float(CPFAParams.model_fields[name].metadata[1].le))
+    name: (
+        float(CPFAParams.model_fields[name].metadata[0].ge),
+        float(CPFAParams.model_fields[name].metadata[1].le),
+    )
     for name in PARAM_NAMES
 }
 
@@ -136,7 +139,9 @@ class ResourceConfig(Frozen):
     distribution: Literal["clustered", "powerlaw", "random"] = "powerlaw"
     spacing: float = Field(0.15, gt=0.0, le=5.0, description="grid spacing inside a cluster, m")
     min_separation: float = Field(0.10, gt=0.0, le=5.0, description="minimum item-to-item distance, m")
-    nest_clearance: float = Field(0.05, ge=0.0, le=5.0, description="extra distance beyond the nest radius, m")
+    nest_clearance: float = Field(
+        0.05, ge=0.0, le=5.0, description="extra distance beyond the nest radius, m"
+    )
     max_tries: int = Field(10_000, ge=1, le=10_000_000, description="rejection-sampling tries per cluster")
 
 
@@ -184,6 +189,5 @@ class SimConfig(Frozen):
 
     def label(self) -> str:
         return (
-            f"{self.trial.robots}r-{self.arena.size:g}m-{self.resources.count}-"
-            f"{self.resources.distribution}"
+            f"{self.trial.robots}r-{self.arena.size:g}m-{self.resources.count}-{self.resources.distribution}"
         )

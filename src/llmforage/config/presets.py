@@ -33,10 +33,7 @@ def paper_cell(robots: int, arena: float, distribution: str, **trial: object) ->
 def paper_grid(**trial: object) -> list[SimConfig]:
     """The 36 configurations in the paper's order: distribution, then team size, then arena."""
     return [
-        paper_cell(r, a, d, **dict(trial))
-        for d in DISTRIBUTIONS
-        for r in PAPER_ROBOTS
-        for a in PAPER_ARENAS
+        paper_cell(r, a, d, **dict(trial)) for d in DISTRIBUTIONS for r in PAPER_ROBOTS for a in PAPER_ARENAS
     ]
 
 

@@ -1,0 +1,133 @@
+"""Recorded trajectories: every k ticks, poses, states, carrying, deposits and resources left, plus the event
+log (pickups, deposits, pheromones laid, decision requests and actions), to one compressed ``.npz`` file.
+
+Pictures, animations and the viewer read this data and never drive the simulation (design.md).  Pheromone
+weights need no per-frame storage: a pheromone laid at t0 has weight exp(-lambda_d (t - t0)) and is gone at
+weight <= threshold, so ``pheromones_at`` reconstructs the list exactly from the laying events.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+# Event log columns: time, robot, kind, a, b, c (see engine.kernels LOG_*).
+LOG_KINDS = ("pickup", "deposit", "pheromone", "request", "action", "give_up", "search")
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Trajectory:
+    dt: float
+    record_every: int
+    poses: np.ndarray  # (F, B, R, 3) float32: x, y, heading
+    robot_state: np.ndarray  # (F, B, R) int8 RobotState
+    carrying: np.ndarray  # (F, B, R) int8
+    deposited: np.ndarray  # (F, B) int32
+    remaining: np.ndarray  # (F, B) int32
+    robots: np.ndarray  # (B,) robots per trial
+    items: list[np.ndarray]  # per trial (N_b, 2)
+    events: list[np.ndarray]  # per trial (E_b, 6)
+    arena_size: np.ndarray
+    forage_half: np.ndarray
+    nest_radius: float
+    robot_radius: float
+    lambda_d: np.ndarray
+    pheromone_threshold: float
+    seeds: np.ndarray
+    configs: list[str]  # SimConfig JSON per trial
+
+    @property
+    def frame_times(self) -> np.ndarray:
+        return np.arange(self.poses.shape[0]) * self.dt * self.record_every
+
+    @property
+    def n_trials(self) -> int:
+        return int(self.poses.shape[1])
+
+    def events_of(self, trial: int, kind: str) -> np.ndarray:
+        ev = self.events[trial]
+        return ev[ev[:, 2] == LOG_KINDS.index(kind)]
+
+    def carried(self) -> np.ndarray:
+        """(F, B) resources held by robots at each frame."""
+        return self.carrying.astype(np.int64).sum(axis=2)
+
+    def items_alive_at(self, trial: int, t: float) -> np.ndarray:
+        """Boolean mask over the trial's items: still in the arena at time t."""
+        alive = np.ones(len(self.items[trial]), dtype=bool)
+        picks = self.events_of(trial, "pickup")
+        alive[picks[picks[:, 0] <= t + 1e-9, 3].astype(np.int64)] = False
+        return alive
+
+    def pheromones_at(self, trial: int, t: float) -> np.ndarray:
+        """(P, 3) active pheromones at time t: x, y, weight."""
+        laid = self.events_of(trial, "pheromone")
+        laid = laid[laid[:, 0] <= t + 1e-9]
+        w = np.exp(-self.lambda_d[trial] * (t - laid[:, 0]))
+        keep = w > self.pheromone_threshold
+        return np.stack([laid[keep, 3], laid[keep, 4], w[keep]], axis=1) if keep.any() else np.zeros((0, 3))
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {
+            "poses": self.poses,
+            "robot_state": self.robot_state,
+            "carrying": self.carrying,
+            "deposited": self.deposited,
+            "remaining": self.remaining,
+            "robots": self.robots,
+            "arena_size": self.arena_size,
+            "forage_half": self.forage_half,
+            "lambda_d": self.lambda_d,
+            "seeds": self.seeds,
+        }
+        for b, (items, ev) in enumerate(zip(self.items, self.events, strict=True)):
+            arrays[f"items_{b}"] = items
+            arrays[f"events_{b}"] = ev
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "dt": self.dt,
+            "record_every": self.record_every,
+            "nest_radius": self.nest_radius,
+            "robot_radius": self.robot_radius,
+            "pheromone_threshold": self.pheromone_threshold,
+            "configs": self.configs,
+            "log_kinds": list(LOG_KINDS),
+        }
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        with path.open("wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        with np.load(Path(path)) as data:
+            meta = json.loads(bytes(data["meta"]).decode())
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise ValueError(f"{path}: unsupported trajectory format {meta.get('format_version')}")
+            nb = int(data["poses"].shape[1])
+            return cls(
+                dt=meta["dt"],
+                record_every=meta["record_every"],
+                poses=data["poses"],
+                robot_state=data["robot_state"],
+                carrying=data["carrying"],
+                deposited=data["deposited"],
+                remaining=data["remaining"],
+                robots=data["robots"],
+                items=[data[f"items_{b}"] for b in range(nb)],
+                events=[data[f"events_{b}"] for b in range(nb)],
+                arena_size=data["arena_size"],
+                forage_half=data["forage_half"],
+                nest_radius=meta["nest_radius"],
+                robot_radius=meta["robot_radius"],
+                lambda_d=data["lambda_d"],
+                pheromone_threshold=meta["pheromone_threshold"],
+                seeds=data["seeds"],
+                configs=meta["configs"],
+            )

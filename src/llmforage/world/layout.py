@@ -1,0 +1,266 @@
+"""Arenas, start poses and the three resource distributions (spec/cpfa.md "Resource distributions").
+
+Follows the CPFA-ARGoS loop functions: items on grids at 0.15 m spacing inside clusters, every item at least
+0.10 m from every other and at least nest radius + 0.05 m from the nest centre, all inside the forage range;
+cluster anchors by rejection sampling with a bounded number of tries and a clear error when a layout cannot
+fit.  ``clustered`` = 4 equal clusters; ``powerlaw`` = groups of 4^h clusters of side 2^(rank-1-h), each
+group holding N/rank items, filling stopping once a group's share is reached, even mid-cluster.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from llmforage.config.models import RobotPreset, SimConfig
+
+
+class LayoutError(ValueError):
+    """A layout that cannot fit (too many resources for the arena, a cluster that cannot be placed)."""
+
+
+@dataclass(frozen=True)
+class Arena:
+    """A square arena centred on the nest at the origin."""
+
+    size: float
+    forage_half: float  # items and search targets lie in [-forage_half, forage_half]^2
+    wall_half: float  # robots' centres stay inside [-wall_half, wall_half]^2 (inf: no walls)
+    nest_radius: float
+
+    @classmethod
+    def from_config(cls, cfg: SimConfig) -> Arena:
+        preset = cfg.preset
+        half = cfg.arena.size / 2.0
+        forage = half - preset.radius - cfg.arena.wall_clearance
+        if forage <= preset.nest_radius + cfg.resources.nest_clearance:
+            raise LayoutError(
+                f"arena.size = {cfg.arena.size:g} m leaves no forage range outside the nest "
+                f"(robot {preset.name}: radius {preset.radius} m, nest radius {preset.nest_radius} m)"
+            )
+        wall = half - preset.radius if preset.walls else math.inf
+        return cls(size=cfg.arena.size, forage_half=forage, wall_half=wall, nest_radius=preset.nest_radius)
+
+
+# --- cluster shapes ---------------------------------------------------------------------------------
+
+
+def cluster_grid(n: int) -> tuple[int, int]:
+    """(columns, rows) of one clustered-distribution cluster holding n items: 16 -> 4x4, 32 -> 4x8,
+    64 -> 8x8 (spec CHOICE); in general the most square grid, filled row by row."""
+    side = math.isqrt(n)
+    if side * side == n:
+        return side, side
+    for cols in range(side, 0, -1):
+        if n % cols == 0 and n // cols <= 2 * cols:
+            return cols, n // cols
+    cols = math.ceil(math.sqrt(n))
+    return cols, math.ceil(n / cols)
+
+
+def powerlaw_rank(n: int) -> int:
+    """Smallest k+1 with (k+1) * 4^k >= n (CPFA-ARGoS PowerLawFoodDistribution)."""
+    k = 0
+    while (k + 1) * 4**k < n:
+        k += 1
+    return k + 1
+
+
+def _shares(total: int, parts: int) -> list[int]:
+    base, extra = divmod(total, parts)
+    return [base + (1 if i < extra else 0) for i in range(parts)]
+
+
+def powerlaw_clusters(n: int) -> list[tuple[int, int, int]]:
+    """(side, rows_filled_items, count) plan: a list of clusters as (side, items) for n items."""
+    rank = powerlaw_rank(n)
+    plan: list[tuple[int, int, int]] = []
+    for h, share in enumerate(_shares(n, rank)):
+        side = 2 ** (rank - 1 - h)
+        remaining = share
+        for _ in range(4**h):
+            if remaining <= 0:
+                break
+            take = min(side * side, remaining)
+            plan.append((side, side, take))
+            remaining -= take
+    return plan
+
+
+def clustered_clusters(n: int, clusters: int = 4) -> list[tuple[int, int, int]]:
+    out = []
+    for share in _shares(n, clusters):
+        if share:
+            cols, rows = cluster_grid(-(-n // clusters))
+            out.append((cols, rows, share))
+    return out
+
+
+def _cluster_offsets(cols: int, items: int, spacing: float) -> np.ndarray:
+    idx = np.arange(items)
+    return np.stack([(idx % cols) * spacing, (idx // cols) * spacing], axis=1)
+
+
+# --- placement -------------------------------------------------------------------------------------
+
+
+def _fits(
+    cand: np.ndarray, placed: list[np.ndarray], min_sep: float, nest_clear: float, forage: float
+) -> bool:
+    if np.any(np.abs(cand) > forage + 1e-12):
+        return False
+    if np.any(np.hypot(cand[:, 0], cand[:, 1]) < nest_clear):
+        return False
+    for other in placed:
+        d2 = ((cand[:, None, :] - other[None, :, :]) ** 2).sum(-1)
+        if np.any(d2 < min_sep * min_sep):
+            return False
+    return True
+
+
+def _place_clusters(
+    plan: list[tuple[int, int, int]], cfg: SimConfig, arena: Arena, rng: np.random.Generator
+) -> np.ndarray:
+    res = cfg.resources
+    nest_clear = arena.nest_radius + res.nest_clearance
+    placed: list[np.ndarray] = []
+    # Larger clusters first: they are the hardest to fit, and rejection sampling fails fastest on them.
+    order = sorted(range(len(plan)), key=lambda i: -plan[i][2])
+    by_index: dict[int, np.ndarray] = {}
+    for i in order:
+        cols, _rows, items = plan[i]
+        offsets = _cluster_offsets(cols, items, res.spacing)
+        extent = offsets.max(axis=0)
+        lo = -arena.forage_half
+        hi = arena.forage_half - extent
+        if np.any(hi < lo):
+            raise LayoutError(
+                f"resources: a {cols}-wide cluster of {items} items at {res.spacing} m spacing does not fit "
+                f"the {cfg.arena.size:g} m arena's forage range"
+            )
+        for _ in range(res.max_tries):
+            anchor = rng.uniform(lo, hi)
+            cand = offsets + anchor
+            if _fits(cand, placed, res.min_separation, nest_clear, arena.forage_half):
+                placed.append(cand)
+                by_index[i] = cand
+                break
+        else:
+            raise LayoutError(
+                f"resources: cannot place {res.count} items ({res.distribution}) in a {cfg.arena.size:g} m "
+                f"arena: a cluster of {items} found no free spot after resources.max_tries = {res.max_tries}"
+            )
+    return np.concatenate([by_index[i] for i in range(len(plan))], axis=0)
+
+
+def _random(cfg: SimConfig, arena: Arena, rng: np.random.Generator) -> np.ndarray:
+    res = cfg.resources
+    nest_clear = arena.nest_radius + res.nest_clearance
+    n = res.count
+    pts = np.empty((n, 2))
+    # A uniform grid of cells of side min_sep makes the separation test O(1) per candidate.
+    cell = res.min_separation
+    grid: dict[tuple[int, int], list[int]] = {}
+    placed = 0
+    tries = 0
+    budget = res.max_tries * max(1, n)
+    while placed < n:
+        tries += 1
+        if tries > budget:
+            raise LayoutError(
+                f"resources: cannot place {n} random items with {res.min_separation} m separation in a "
+                f"{cfg.arena.size:g} m arena (placed {placed})"
+            )
+        p = rng.uniform(-arena.forage_half, arena.forage_half, size=2)
+        if math.hypot(p[0], p[1]) < nest_clear:
+            continue
+        cx, cy = int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell))
+        ok = True
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for j in grid.get((cx + dx, cy + dy), ()):
+                    if (pts[j, 0] - p[0]) ** 2 + (pts[j, 1] - p[1]) ** 2 < cell * cell:
+                        ok = False
+                        break
+                if not ok:
+                    break
+            if not ok:
+                break
+        if ok:
+            pts[placed] = p
+            grid.setdefault((cx, cy), []).append(placed)
+            placed += 1
+    return pts
+
+
+def _check_capacity(cfg: SimConfig, arena: Arena) -> None:
+    res = cfg.resources
+    area = (2 * arena.forage_half) ** 2 - math.pi * (arena.nest_radius + res.nest_clearance) ** 2
+    per_item = (res.spacing if res.distribution != "random" else res.min_separation) ** 2
+    # Hexagonal packing of min_sep discs is the densest the random layout could ever reach.
+    capacity = int(area / (per_item * (math.sqrt(3) / 2 if res.distribution == "random" else 1.0)))
+    if res.count > capacity:
+        raise LayoutError(
+            f"resources.count = {res.count} does not fit a {cfg.arena.size:g} m arena "
+            f"({res.distribution}): at most about {capacity} items"
+        )
+
+
+DISTRIBUTION_REGISTRY: dict[str, Callable[[SimConfig, Arena, np.random.Generator], np.ndarray]] = {
+    "random": _random,
+    "clustered": lambda cfg, arena, rng: _place_clusters(
+        clustered_clusters(cfg.resources.count), cfg, arena, rng
+    ),
+    "powerlaw": lambda cfg, arena, rng: _place_clusters(
+        powerlaw_clusters(cfg.resources.count), cfg, arena, rng
+    ),
+}
+
+
+def place_resources(cfg: SimConfig, rng: np.random.Generator, arena: Arena | None = None) -> np.ndarray:
+    """(N, 2) item positions for one trial."""
+    arena = arena or Arena.from_config(cfg)
+    if cfg.resources.distribution not in DISTRIBUTION_REGISTRY:
+        raise LayoutError(
+            f"resources.distribution = {cfg.resources.distribution!r}; allowed: {sorted(DISTRIBUTION_REGISTRY)}"
+        )
+    _check_capacity(cfg, arena)
+    return DISTRIBUTION_REGISTRY[cfg.resources.distribution](cfg, arena, rng)
+
+
+def start_poses(preset: RobotPreset, robots: int, arena: Arena) -> np.ndarray:
+    """(R, 3) x, y, heading.  turtlebot3: evenly spaced on rings just outside the nest, facing outward
+    (CHOICE); footbot: a grid at 0.2 m spacing at the origin (CPFAExample: 2 x 3 for 6)."""
+    if preset.start == "grid":
+        spacing = max(0.2, 2 * preset.radius + 0.03)
+        cols = max(1, math.ceil(math.sqrt(robots * 1.5)))
+        if robots == 6:
+            cols = 3
+        idx = np.arange(robots)
+        x = (idx % cols - (cols - 1) / 2) * spacing
+        rows = math.ceil(robots / cols)
+        y = (idx // cols - (rows - 1) / 2) * spacing
+        heading = np.arctan2(y, x)
+        heading[(x == 0) & (y == 0)] = 0.0
+        poses = np.stack([x, y, heading], axis=1)
+    else:
+        gap = 2 * preset.radius + 0.05
+        out = []
+        ring = 0
+        while len(out) < robots:
+            radius = preset.nest_radius + preset.radius + 0.05 + ring * gap
+            capacity = max(1, int(2 * math.pi * radius / gap))
+            k = min(capacity, robots - len(out))
+            offset = 0.5 * ring * (2 * math.pi / capacity)
+            for i in range(k):
+                a = offset + 2 * math.pi * i / k
+                out.append((radius * math.cos(a), radius * math.sin(a), a))
+            ring += 1
+        poses = np.array(out, dtype=np.float64)
+    reach = np.abs(poses[:, :2]).max() if robots else 0.0
+    if reach > min(arena.wall_half, arena.size / 2):
+        raise LayoutError(f"trial.robots = {robots} do not fit around the nest of a {arena.size:g} m arena")
+    return poses
