@@ -536,9 +536,9 @@ def _arrivals(fs, ints, rng, tp, tf, ti, pher, pr, b, t, ev, ev_n, log):
                         if poisson_cdf(ints[b, r, DENSITY], tp[b, LAMBDA_LP]) > _uniform(rng, b, r):
                             _lay_pheromone(pher, ti, tp, pr, b, fs[b, r, SITE_X], fs[b, r, SITE_Y], t)
                             if log:
-                                _log(
-                                    ev, ev_n, b, t, r, LOG_PHEROMONE, fs[b, r, SITE_X], fs[b, r, SITE_Y], 0.0
-                                )
+                                sx = fs[b, r, SITE_X]
+                                sy = fs[b, r, SITE_Y]
+                                _log(ev, ev_n, b, t, r, LOG_PHEROMONE, sx, sy, 0.0)
                 _request(fs, ints, rng, ti, b, r, event, t, ev, ev_n, log)
 
 

@@ -225,7 +225,8 @@ def place_resources(cfg: SimConfig, rng: np.random.Generator, arena: Arena | Non
     arena = arena or Arena.from_config(cfg)
     if cfg.resources.distribution not in DISTRIBUTION_REGISTRY:
         raise LayoutError(
-            f"resources.distribution = {cfg.resources.distribution!r}; allowed: {sorted(DISTRIBUTION_REGISTRY)}"
+            f"resources.distribution = {cfg.resources.distribution!r}; "
+            f"allowed: {sorted(DISTRIBUTION_REGISTRY)}"
         )
     _check_capacity(cfg, arena)
     return DISTRIBUTION_REGISTRY[cfg.resources.distribution](cfg, arena, rng)
