@@ -1,0 +1,64 @@
+"""Decision points of LLM-Foraging: observations, prompts, answer schema, validation, fallback, records.
+
+Implements spec/llm-foraging.md ("Three decision points", "Query and answer"). This layer imports only the
+engine's codes, request batch and CPFA cascade (design.md, "Layers"); it knows nothing of LLM transports.
+Event and action names are exactly the enum names of :mod:`llmforage.engine.codes`, and the whitelists are
+its ``ALLOWED``.
+"""
+
+from llmforage.decisions.answer import (
+    ActionNotAllowedError,
+    AnswerError,
+    AnswerParseError,
+    answer_schema,
+    parse_answer,
+    schema_name,
+)
+from llmforage.decisions.fallback import FallbackReason, fallback_actions, infeasible_mask
+from llmforage.decisions.log import load_decision_log, save_decision_log
+from llmforage.decisions.observation import (
+    ALLOWED_NAMES,
+    Observation,
+    PheromoneSummary,
+    Point,
+    observations_from_batch,
+    robot_id,
+)
+from llmforage.decisions.prompt import (
+    MAX_RATIONALE_CHARS,
+    SYSTEM_PROMPT,
+    SYSTEM_PROMPT_VERSION,
+    SYSTEM_PROMPTS,
+    build_prompt,
+    user_message,
+)
+from llmforage.decisions.record import DecisionCounter, DecisionRecord, decision_seed
+
+__all__ = [
+    "ALLOWED_NAMES",
+    "MAX_RATIONALE_CHARS",
+    "SYSTEM_PROMPT",
+    "SYSTEM_PROMPTS",
+    "SYSTEM_PROMPT_VERSION",
+    "ActionNotAllowedError",
+    "AnswerError",
+    "AnswerParseError",
+    "DecisionCounter",
+    "DecisionRecord",
+    "FallbackReason",
+    "Observation",
+    "PheromoneSummary",
+    "Point",
+    "answer_schema",
+    "build_prompt",
+    "decision_seed",
+    "fallback_actions",
+    "infeasible_mask",
+    "load_decision_log",
+    "observations_from_batch",
+    "parse_answer",
+    "robot_id",
+    "save_decision_log",
+    "schema_name",
+    "user_message",
+]

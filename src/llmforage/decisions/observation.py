@@ -1,0 +1,178 @@
+"""One robot's local state at a decision point, as the paper's prompt shows it (paper Sec. 4.2).
+
+spec/llm-foraging.md, "Query and answer": the prompt is a JSON object of the robot's *local* state only --
+``robot_id``, ``event_type``, ``current_state``, ``sim_time_sec``, ``position``, ``resource_density``,
+``active_pheromone_count``, ``allowed_actions`` -- plus the elapsed time since the last pickup (the elapsed
+search time for starvation), the last pickup location and a summary of the active pheromone waypoints.
+Everything here is read from one row of a :class:`~llmforage.engine.requests.DecisionBatch`, which the
+engine already restricts to what a robot may know, so an observation can never carry another robot's state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from llmforage.engine.codes import ALLOWED, Event, RobotState
+from llmforage.engine.requests import DecisionBatch
+
+#: Digits kept for every real number shown to a model: centimetres and centiseconds are finer than the
+#: robot's sensing, and fewer digits mean fewer prompt tokens.
+PROMPT_DECIMALS = 2
+
+
+def robot_id(trial: int, robot: int) -> str:
+    """The paper's robot name, ``tb{trial}_{robot}`` (TurtleBot ``robot`` of trial ``trial``)."""
+    return f"tb{trial}_{robot}"
+
+
+def _finite_or_none(value: float) -> float | None:
+    return None if math.isnan(value) else value
+
+
+@dataclass(frozen=True)
+class Point:
+    x: float
+    y: float
+
+    def rounded(self) -> dict[str, float]:
+        return {"x": round(self.x, PROMPT_DECIMALS), "y": round(self.y, PROMPT_DECIMALS)}
+
+
+@dataclass(frozen=True)
+class PheromoneSummary:
+    """What the nest's pheromone list tells a robot: how many waypoints, how near, how strong."""
+
+    count: int
+    nearest_distance: float | None  # metres from the robot to the nearest waypoint; None without any
+    strongest_weight: float  # the largest current (decayed) weight; 0 without any
+    strongest_position: Point | None
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A robot's local state at one decision point; exact values (rounding happens in ``prompt_dict``)."""
+
+    robot_id: str
+    trial: int
+    robot: int
+    seed: int
+    event_type: Event
+    current_state: RobotState
+    sim_time_sec: float
+    position: Point
+    resource_density: float  # the CPFA count c near the last pickup (0 before the first pickup)
+    active_pheromone_count: int
+    allowed_actions: tuple[str, ...]
+    seconds_since_last_pickup: float
+    elapsed_search_sec: float | None  # only for SEARCH_STARVATION_DECISION
+    last_pickup_location: Point | None
+    pheromones: PheromoneSummary
+
+    def prompt_dict(self) -> dict[str, Any]:
+        """The JSON body a model sees: paper field names first, numbers rounded to 2 decimals."""
+        strongest = self.pheromones.strongest_position
+        nearest = self.pheromones.nearest_distance
+        body: dict[str, Any] = {
+            "robot_id": self.robot_id,
+            "event_type": self.event_type.name,
+            "current_state": self.current_state.name,
+            "sim_time_sec": round(self.sim_time_sec, PROMPT_DECIMALS),
+            "position": self.position.rounded(),
+            "resource_density": round(self.resource_density, PROMPT_DECIMALS),
+            "active_pheromone_count": self.active_pheromone_count,
+            "allowed_actions": list(self.allowed_actions),
+            "seconds_since_last_pickup": round(self.seconds_since_last_pickup, PROMPT_DECIMALS),
+        }
+        if self.elapsed_search_sec is not None:
+            body["elapsed_search_sec"] = round(self.elapsed_search_sec, PROMPT_DECIMALS)
+        body["last_pickup_location"] = (
+            None if self.last_pickup_location is None else self.last_pickup_location.rounded()
+        )
+        body["pheromones"] = {
+            "count": self.pheromones.count,
+            "nearest_distance": None if nearest is None else round(nearest, PROMPT_DECIMALS),
+            "strongest_weight": round(self.pheromones.strongest_weight, PROMPT_DECIMALS),
+            "strongest_position": None if strongest is None else strongest.rounded(),
+        }
+        return body
+
+
+#: The state a robot is in when each event fires (paper Fig. 2): nest events end a return trip.
+EVENT_STATE: dict[Event, RobotState] = {
+    Event.POST_DEPOSIT_DECISION: RobotState.RETURNING,
+    Event.CENTRAL_ZONE_ARRIVAL_DECISION: RobotState.RETURNING,
+    Event.SEARCH_STARVATION_DECISION: RobotState.SEARCHING,
+}
+
+ALLOWED_NAMES: dict[Event, tuple[str, ...]] = {
+    event: tuple(action.name for action in actions) for event, actions in ALLOWED.items()
+}
+
+
+def observations_from_batch(batch: DecisionBatch) -> list[Observation]:
+    """One :class:`Observation` per row of ``batch``, in row order.
+
+    Columns are converted to Python lists once (``tolist``) so building K observations costs K small
+    object constructions, not K x 25 numpy scalar look-ups.
+    """
+    columns = {
+        name: getattr(batch, name).tolist()
+        for name in (
+            "trial",
+            "robot",
+            "seeds",
+            "event",
+            "time",
+            "x",
+            "y",
+            "density",
+            "pheromone_count",
+            "since_pickup",
+            "search_elapsed",
+            "has_site",
+            "site_x",
+            "site_y",
+            "pheromone_nearest",
+            "pheromone_strongest",
+            "pheromone_strongest_x",
+            "pheromone_strongest_y",
+        )
+    }
+    observations = []
+    for row in range(len(batch)):
+        c = {name: values[row] for name, values in columns.items()}
+        event = Event(c["event"])
+        count = int(c["pheromone_count"])
+        strongest_x = _finite_or_none(c["pheromone_strongest_x"])
+        has_strongest = count > 0 and strongest_x is not None
+        observations.append(
+            Observation(
+                robot_id=robot_id(c["trial"], c["robot"]),
+                trial=c["trial"],
+                robot=c["robot"],
+                seed=c["seeds"],
+                event_type=event,
+                current_state=EVENT_STATE[event],
+                sim_time_sec=c["time"],
+                position=Point(c["x"], c["y"]),
+                resource_density=float(c["density"]),
+                active_pheromone_count=count,
+                allowed_actions=ALLOWED_NAMES[event],
+                seconds_since_last_pickup=c["since_pickup"],
+                elapsed_search_sec=(
+                    c["search_elapsed"] if event is Event.SEARCH_STARVATION_DECISION else None
+                ),
+                last_pickup_location=Point(c["site_x"], c["site_y"]) if c["has_site"] else None,
+                pheromones=PheromoneSummary(
+                    count=count,
+                    nearest_distance=_finite_or_none(c["pheromone_nearest"]) if count > 0 else None,
+                    strongest_weight=c["pheromone_strongest"] if count > 0 else 0.0,
+                    strongest_position=(
+                        Point(strongest_x, c["pheromone_strongest_y"]) if has_strongest else None
+                    ),
+                ),
+            )
+        )
+    return observations
