@@ -1,0 +1,176 @@
+"""Does a model's choice react to its inputs? A sensitivity probe for ``llmforage probe``.
+
+LLM-Foraging only helps if the model's decisions depend on what the robot observes (paper Sec. 4: the gain
+comes from context-aware site fidelity, pheromone following and give-up timing). A model that answers the
+same whatever the state -- common for very small models -- is a fixed-probability policy with extra latency.
+The probe asks the model about pairs of synthetic observations that differ in one factor only:
+
+- ``resource_density``: site density 1 vs 8 at POST_DEPOSIT_DECISION (site-fidelity pressure);
+- ``pheromone_count``: 0 vs 6 pheromones at CENTRAL_ZONE_ARRIVAL_DECISION (recruitment information);
+- ``search_time``: 60 s vs 600 s of fruitless search at SEARCH_STARVATION_DECISION (give-up pressure);
+
+and measures the total-variation distance TV(p, q) = 1/2 sum_a |p(a) - q(a)| between the two action
+distributions. The distributions come from the model's token probabilities where the backend reports them
+(embedded logits mode: exact, so one call per robot suffices) and from ``n`` sampled answers otherwise. For
+sampled answers the TV between the two halves of one variant's samples -- same inputs, so pure sampling
+noise -- is reported too, and a factor only counts as reacting when its TV beats both the threshold and
+that noise. A model none of whose factors reacts is flagged ``insensitive``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+from llmforage.decisions import (
+    answer_schema,
+    build_prompt,
+    decision_seed,
+    observations_from_batch,
+    schema_name,
+)
+from llmforage.decisions.synthetic import synthetic_batch
+from llmforage.engine.codes import ALLOWED, Event
+from llmforage.llm.base import Backend, LLMRequest
+from llmforage.llm.dispatch import CallOutcome, Dispatcher
+from llmforage.llm.registry import create_backend
+
+DEFAULT_THRESHOLD = 0.05
+
+
+@dataclass(frozen=True)
+class Factor:
+    name: str
+    event: Event
+    low: dict[str, Any]
+    high: dict[str, Any]
+
+
+FACTORS: tuple[Factor, ...] = (
+    Factor("resource_density", Event.POST_DEPOSIT_DECISION, {"density": 1}, {"density": 8}),
+    Factor(
+        "pheromone_count",
+        Event.CENTRAL_ZONE_ARRIVAL_DECISION,
+        {"pheromone_count": 0, "has_site": False},
+        {"pheromone_count": 6, "has_site": False, "pheromone_strongest": 0.9},
+    ),
+    Factor(
+        "search_time",
+        Event.SEARCH_STARVATION_DECISION,
+        {"search_elapsed": 60.0, "time": 400.0},
+        {"search_elapsed": 600.0, "time": 940.0},
+    ),
+)
+
+
+def total_variation(p: dict[str, float], q: dict[str, float]) -> float:
+    return 0.5 * sum(abs(p.get(a, 0.0) - q.get(a, 0.0)) for a in set(p) | set(q))
+
+
+def _distribution(outcomes: list[CallOutcome], allowed: tuple[str, ...]) -> tuple[dict[str, float], str]:
+    """The action distribution of answered calls: mean reported probabilities, else sample frequencies."""
+    answered = [o for o in outcomes if o.action is not None]
+    if not answered:
+        return {a: 0.0 for a in allowed}, "none"
+    if all(o.action_probs for o in answered):
+        return (
+            {a: sum(o.action_probs.get(a, 0.0) for o in answered) / len(answered) for a in allowed},
+            "logits",
+        )
+    counts = Counter(o.action.name for o in answered)
+    return {a: counts[a] / len(answered) for a in allowed}, "sampling"
+
+
+def probe(
+    backend_factory: Backend | str = "embedded",
+    n: int = 20,
+    *,
+    threshold: float = DEFAULT_THRESHOLD,
+    timeout: float = 30.0,
+    concurrency: int | None = None,
+    backend_options: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Probe how much the backend's decisions move with resource density, pheromones and search time.
+
+    ``n`` answers per variant (robots ``tb0_0 .. tb0_{n-1}``, each with its own client). Returns a
+    JSON-ready dict: per factor the two distributions, their TV distance and whether it reacts; overall
+    ``max_tv``, ``mean_tv``, ``insensitive`` (no factor reacts) and the failed-call count.
+    """
+    if n < 1:
+        raise ValueError(f"probe needs n >= 1 answers per variant, not {n}")
+    backend = (
+        create_backend(backend_factory, **(backend_options or {}))
+        if isinstance(backend_factory, str)
+        else backend_factory
+    )
+    dispatcher = Dispatcher(
+        concurrency=concurrency or getattr(backend, "default_concurrency", 64), timeout=timeout
+    )
+    clients: list[Any] = []
+    factors: dict[str, Any] = {}
+    methods: set[str] = set()
+    failures = 0
+    try:
+        for factor_index, factor in enumerate(FACTORS):
+            allowed = tuple(a.name for a in ALLOWED[factor.event])
+            schema, name = answer_schema(factor.event), schema_name(factor.event)
+            variants = {}
+            for variant_index, (label, overrides) in enumerate((("low", factor.low), ("high", factor.high))):
+                rows = [{"event": factor.event, "robot": i, "seeds": seed, **overrides} for i in range(n)]
+                jobs = []
+                for observation in observations_from_batch(synthetic_batch(rows)):
+                    system, user = build_prompt(observation)
+                    client = backend(observation.robot_id)
+                    clients.append(client)
+                    request = LLMRequest(
+                        system=system,
+                        user=user,
+                        allowed=allowed,
+                        schema=schema,
+                        schema_name=name,
+                        seed=decision_seed(seed, observation.robot, 2 * factor_index + variant_index),
+                        timeout=timeout,
+                    )
+                    jobs.append((client, request))
+                outcomes = dispatcher.run(jobs)
+                failures += sum(o.reason is not None for o in outcomes)
+                variants[label] = outcomes
+            p_low, method_low = _distribution(variants["low"], allowed)
+            p_high, method_high = _distribution(variants["high"], allowed)
+            methods |= {method_low, method_high}
+            tv = total_variation(p_low, p_high)
+            noise = 0.0
+            if "sampling" in (method_low, method_high) and n >= 4:
+                half = n // 2
+                noise = total_variation(
+                    _distribution(variants["low"][:half], allowed)[0],
+                    _distribution(variants["low"][half : 2 * half], allowed)[0],
+                )
+            factors[factor.name] = {
+                "event": factor.event.name,
+                "low": factor.low,
+                "high": factor.high,
+                "p_low": p_low,
+                "p_high": p_high,
+                "tv": tv,
+                "noise_tv": noise,
+                "reacts": tv >= threshold and tv > noise,
+            }
+    finally:
+        dispatcher.close(clients)
+    tvs = [f["tv"] for f in factors.values()]
+    return {
+        **(backend.describe() if hasattr(backend, "describe") else {"backend": str(backend)}),
+        "n": n,
+        "threshold": threshold,
+        "method": "+".join(sorted(methods - {"none"})) or "none",
+        "factors": factors,
+        "max_tv": max(tvs),
+        "mean_tv": sum(tvs) / len(tvs),
+        "insensitive": not any(f["reacts"] for f in factors.values()),
+        "unresponsive_factors": [name for name, f in factors.items() if not f["reacts"]],
+        "calls": 2 * n * len(FACTORS),
+        "failures": failures,
+    }
