@@ -1,0 +1,295 @@
+"""LLM-Foraging's policy: each robot asks its own LLM at the three decision points (paper Sec. 4).
+
+spec/llm-foraging.md end to end, for a batch of pending decisions:
+
+1. observation of each robot's local state -> versioned prompt (``llmforage.decisions``);
+2. every request sent at once through the bounded :class:`~llmforage.llm.dispatch.Dispatcher`, each robot
+   through its own client (made on first use by the backend factory, never shared);
+3. the answer validated against the event's whitelist; on timeout / transport / parse / not-allowed the
+   CPFA choice for that row (:func:`~llmforage.decisions.fallback_actions`), counted by reason;
+4. allowed-but-infeasible actions counted (the engine degrades them);
+5. the robot waits as the latency model says: ``measured`` (the call's wall-clock seconds), ``fixed:<s>``
+   or ``none``; every decision is kept as a :class:`~llmforage.decisions.DecisionRecord`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from llmforage.decisions import (
+    MAX_RATIONALE_CHARS,
+    SYSTEM_PROMPT_VERSION,
+    DecisionCounter,
+    DecisionRecord,
+    FallbackReason,
+    answer_schema,
+    build_prompt,
+    decision_seed,
+    fallback_actions,
+    infeasible_mask,
+    observations_from_batch,
+    robot_id,
+    schema_name,
+)
+from llmforage.engine.codes import Action
+from llmforage.engine.requests import Actions, DecisionBatch
+from llmforage.llm.base import Backend, LLMRequest
+from llmforage.llm.dispatch import CallOutcome, Dispatcher
+from llmforage.llm.pricing import cost_usd
+from llmforage.llm.registry import create_backend
+
+
+@dataclass(frozen=True)
+class LatencyModel:
+    """How long (simulated seconds) a robot stands still for its answer (spec, "Time while a robot waits")."""
+
+    kind: str  # "measured" | "fixed" | "none"
+    seconds: float = 0.0
+
+    def wait(self, measured_s: float) -> float:
+        if self.kind == "measured":
+            return float(measured_s)
+        return self.seconds if self.kind == "fixed" else 0.0
+
+    def __str__(self) -> str:
+        return f"fixed:{self.seconds:g}" if self.kind == "fixed" else self.kind
+
+
+def parse_latency(spec: str | float | LatencyModel) -> LatencyModel:
+    """``"measured"``, ``"none"``, ``"fixed:<seconds>"`` (or a number, meaning fixed) -> LatencyModel."""
+    if isinstance(spec, LatencyModel):
+        return spec
+    if isinstance(spec, int | float) and not isinstance(spec, bool):
+        text = f"fixed:{spec}"
+    else:
+        text = str(spec).strip().lower()
+    if text in ("measured", "none"):
+        return LatencyModel(text)
+    if text.startswith("fixed:"):
+        try:
+            seconds = float(text.removeprefix("fixed:"))
+        except ValueError:
+            seconds = math.nan
+        if math.isfinite(seconds) and seconds >= 0:
+            return LatencyModel("fixed", seconds)
+    raise ValueError(
+        f"latency model must be 'measured', 'none' or 'fixed:<seconds >= 0>' (e.g. fixed:6.6), not {spec!r}"
+    )
+
+
+BackendFactory = Backend | Callable[[str], Any] | str
+
+
+class LLMPolicy:
+    """Answers decision batches by asking one LLM client per robot.
+
+    ``backend_factory`` is a backend name from :data:`llmforage.llm.registry.BACKENDS` (built with
+    ``backend_options``), a :class:`~llmforage.llm.base.Backend`, or any callable ``robot_id -> client``.
+    ``concurrency`` defaults to the backend's ``default_concurrency`` (64 for APIs, 1 per embedded model
+    instance). ``timeout`` is the per-call budget in seconds, ``retries`` the transport retries inside it.
+    """
+
+    name = "llm"
+    #: LLM-Foraging's starvation event replaces the per-check p_r give-up (spec/llm-foraging.md).
+    uses_starvation = True
+
+    def __init__(
+        self,
+        backend_factory: BackendFactory = "embedded",
+        *,
+        latency: str | float | LatencyModel = "measured",
+        concurrency: int | None = None,
+        timeout: float = 30.0,
+        retries: int = 0,
+        backend_options: dict[str, Any] | None = None,
+        record: bool = True,
+        prompt_version: str = SYSTEM_PROMPT_VERSION,
+        max_rationale_chars: int = MAX_RATIONALE_CHARS,
+    ) -> None:
+        self.latency = parse_latency(latency)
+        if isinstance(backend_factory, str):
+            backend_factory = create_backend(backend_factory, **(backend_options or {}))
+        elif backend_options:
+            raise ValueError("backend_options only apply when backend_factory is a backend name")
+        self.backend = backend_factory
+        self.backend_name = str(getattr(backend_factory, "name", type(backend_factory).__name__))
+        self.model = str(getattr(backend_factory, "model", ""))
+        self.prices = getattr(backend_factory, "prices", None)
+        self.concurrency = int(concurrency or getattr(backend_factory, "default_concurrency", 64))
+        self.timeout = float(timeout)
+        self.dispatcher = Dispatcher(concurrency=self.concurrency, timeout=self.timeout, retries=retries)
+        self.record = record
+        self.prompt_version = prompt_version
+        self.max_rationale_chars = int(max_rationale_chars)
+        self.records: list[DecisionRecord] = []
+        self._clients: dict[tuple[int, int, int], Any] = {}
+        self._counter = DecisionCounter()
+        self._schemas: dict[tuple[str, ...], tuple[dict[str, Any], str]] = {}
+        self._reset_metrics()
+
+    # -- the policy interface --------------------------------------------------------------------------
+    def decide(self, batch: DecisionBatch) -> Actions:
+        if len(batch) == 0:
+            return Actions(action=np.zeros(0, dtype=np.int8))
+        observations = observations_from_batch(batch)
+        indices = self._counter.assign(batch)
+        jobs = []
+        for observation, index in zip(observations, indices, strict=True):
+            system, user = build_prompt(observation, self.prompt_version)
+            schema, name = self._schema(observation.allowed_actions)
+            request = LLMRequest(
+                system=system,
+                user=user,
+                allowed=observation.allowed_actions,
+                schema=schema,
+                schema_name=name,
+                seed=decision_seed(observation.seed, observation.robot, index),
+                timeout=self.timeout,
+            )
+            jobs.append((self.client_for(observation.trial, observation.robot, observation.seed), request))
+        outcomes = self.dispatcher.run(jobs)
+
+        fallback = fallback_actions(batch)
+        action = fallback.action.copy()
+        for row, outcome in enumerate(outcomes):
+            if outcome.action is not None:
+                action[row] = int(outcome.action)
+        wait = np.array([self.latency.wait(o.latency_s) for o in outcomes], dtype=np.float64)
+        infeasible = infeasible_mask(batch, action)
+        self._count(outcomes, infeasible)
+        if self.record:
+            for row, (observation, index, (_, request), outcome) in enumerate(
+                zip(observations, indices, jobs, outcomes, strict=True)
+            ):
+                self.records.append(
+                    self._record(
+                        observation,
+                        index,
+                        request,
+                        outcome,
+                        action[row],
+                        bool(infeasible[row]),
+                        float(wait[row]),
+                        int(fallback.pheromone[row]),
+                    )
+                )
+        return Actions(action=action, pheromone=fallback.pheromone.copy(), latency=wait)
+
+    # -- robots' clients -------------------------------------------------------------------------------
+    def client_for(self, trial: int, robot: int, seed: int) -> Any:
+        """Robot ``robot``'s client in trial ``trial`` (seed ``seed``): made on first use, never shared."""
+        key = (seed, trial, robot)
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = self.backend(robot_id(trial, robot))
+        return client
+
+    @property
+    def clients(self) -> dict[tuple[int, int, int], Any]:
+        """Every robot's client, keyed ``(seed, trial, robot)`` (read-only view for inspection and tests)."""
+        return dict(self._clients)
+
+    def reset(self) -> None:
+        """A new run: decision numbering restarts, robots get new clients; records and metrics stay."""
+        self._counter.reset()
+        self.dispatcher.close(list(self._clients.values()))
+        self._clients.clear()
+
+    def close(self) -> None:
+        self.dispatcher.close(list(self._clients.values()))
+        self._clients.clear()
+
+    def __enter__(self) -> LLMPolicy:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    # -- metrics ---------------------------------------------------------------------------------------
+    def _reset_metrics(self) -> None:
+        self._calls = 0
+        self._fallbacks = {reason.value: 0 for reason in FallbackReason}
+        self._infeasible = 0
+        self._latencies: list[float] = []
+        self._tokens_in = 0
+        self._tokens_out = 0
+
+    def _count(self, outcomes: list[CallOutcome], infeasible: np.ndarray) -> None:
+        self._calls += sum(o.attempts for o in outcomes)
+        for outcome in outcomes:
+            if outcome.reason is not None:
+                self._fallbacks[outcome.reason.value] += 1
+            self._latencies.append(outcome.latency_s)
+            self._tokens_in += outcome.tokens_in
+            self._tokens_out += outcome.tokens_out
+        self._infeasible += int(infeasible.sum())
+
+    def metrics(self) -> dict[str, Any]:
+        """Operational metrics (paper Sec. 5): calls, fallbacks by reason, infeasible, latency, tokens."""
+        latencies = np.asarray(self._latencies, dtype=np.float64)
+        has = latencies.size > 0
+        return {
+            "backend": self.backend_name,
+            "model": self.model,
+            "decisions": int(latencies.size),
+            "calls": self._calls,
+            "fallbacks": dict(self._fallbacks),
+            "fallbacks_total": sum(self._fallbacks.values()),
+            "infeasible": self._infeasible,
+            "latency_mean_s": float(latencies.mean()) if has else 0.0,
+            "latency_p50_s": float(np.percentile(latencies, 50)) if has else 0.0,
+            "latency_p95_s": float(np.percentile(latencies, 95)) if has else 0.0,
+            "tokens_in": self._tokens_in,
+            "tokens_out": self._tokens_out,
+            "cost_usd": cost_usd(self.prices, self._tokens_in, self._tokens_out),
+            "latency_model": str(self.latency),
+            "prompt_version": self.prompt_version,
+        }
+
+    # -- helpers ---------------------------------------------------------------------------------------
+    def _schema(self, allowed: tuple[str, ...]) -> tuple[dict[str, Any], str]:
+        if allowed not in self._schemas:
+            actions = [Action[name] for name in allowed]
+            self._schemas[allowed] = (answer_schema(actions, self.max_rationale_chars), schema_name(actions))
+        return self._schemas[allowed]
+
+    def _record(
+        self,
+        observation: Any,
+        index: int,
+        request: LLMRequest,
+        outcome: CallOutcome,
+        action: int,
+        infeasible: bool,
+        wait: float,
+        pheromone: int,
+    ) -> DecisionRecord:
+        return DecisionRecord(
+            trial=observation.trial,
+            robot=observation.robot,
+            seed=observation.seed,
+            decision_index=index,
+            sim_time=observation.sim_time_sec,
+            event=observation.event_type.name,
+            robot_id=observation.robot_id,
+            prompt_version=self.prompt_version,
+            prompt=request.user,
+            raw_answer=outcome.raw_answer,
+            action=Action(action).name,
+            rationale=outcome.rationale,
+            fallback=None if outcome.reason is None else outcome.reason.value,
+            infeasible=infeasible,
+            latency_s=outcome.latency_s,
+            wait_s=wait,
+            pheromone=pheromone,
+            tokens_in=outcome.tokens_in,
+            tokens_out=outcome.tokens_out,
+            backend=self.backend_name,
+            model=self.model,
+            error=outcome.error,
+        )
