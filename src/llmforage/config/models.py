@@ -12,7 +12,7 @@ import json
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 FOUR_PI = 4.0 * math.pi
 
@@ -159,12 +159,13 @@ class TrialConfig(Frozen):
     tick: float = Field(0.1, gt=0.0, le=0.5, description="integration step, s; must divide 0.5 s")
     seed: int | None = Field(None, ge=0, le=2**63 - 1)
 
-    @model_validator(mode="after")
-    def _tick_divides_check(self) -> TrialConfig:
-        ratio = 0.5 / self.tick
+    @field_validator("tick")
+    @classmethod
+    def _tick_divides_check(cls, tick: float) -> float:
+        ratio = 0.5 / tick
         if abs(ratio - round(ratio)) > 1e-6:
-            raise ValueError(f"trial.tick = {self.tick} must divide the 0.5 s CPFA check (e.g. 0.1, 1/32)")
-        return self
+            raise ValueError("must divide the 0.5 s CPFA check (e.g. 0.1, 0.05, 1/32)")
+        return tick
 
 
 class PheromoneConfig(Frozen):

@@ -121,10 +121,15 @@ class Simulation:
         nb = len(cfgs)
         nr = max(c.trial.robots for c in cfgs)
         arenas = [Arena.from_config(c) for c in cfgs]
-        layouts = [
-            place_resources(c, np.random.default_rng(s.layout), a)
-            for c, s, a in zip(cfgs, self.trial_seeds, arenas, strict=True)
-        ]
+        # A layout depends only on (robot, arena, resources, seed): a GA generation evaluates every genome
+        # on the same seeds, so place each distinct layout once and share the (read-only) array.
+        cache: dict[tuple, np.ndarray] = {}
+        layouts = []
+        for c, s, a in zip(cfgs, self.trial_seeds, arenas, strict=True):
+            key = (c.robot, c.arena, c.resources, s.seed)
+            if key not in cache:
+                cache[key] = place_resources(c, np.random.default_rng(s.layout), a)
+            layouts.append(cache[key])
         ni = max(len(x) for x in layouts)
         self.fs = np.zeros((nb, nr, K.NF))
         self.ints = np.zeros((nb, nr, K.NI), dtype=np.int64)

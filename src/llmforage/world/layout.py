@@ -107,17 +107,19 @@ def _cluster_offsets(cols: int, items: int, spacing: float) -> np.ndarray:
 # --- placement -------------------------------------------------------------------------------------
 
 
-def _fits(
-    cand: np.ndarray, placed: list[np.ndarray], min_sep: float, nest_clear: float, forage: float
-) -> bool:
-    if np.any(np.abs(cand) > forage + 1e-12):
+def _fits(cand: np.ndarray, placed: np.ndarray, min_sep: float, nest_clear: float, forage: float) -> bool:
+    if np.abs(cand).max() > forage + 1e-12:
         return False
-    if np.any(np.hypot(cand[:, 0], cand[:, 1]) < nest_clear):
+    if (cand * cand).sum(axis=1).min() < nest_clear * nest_clear:
         return False
-    for other in placed:
-        d2 = ((cand[:, None, :] - other[None, :, :]) ** 2).sum(-1)
-        if np.any(d2 < min_sep * min_sep):
-            return False
+    if len(placed):
+        lo = cand.min(axis=0) - min_sep
+        hi = cand.max(axis=0) + min_sep
+        near = placed[np.all((placed >= lo) & (placed <= hi), axis=1)]
+        if len(near):
+            d2 = ((cand[:, None, :] - near[None, :, :]) ** 2).sum(-1)
+            if d2.min() < min_sep * min_sep:
+                return False
     return True
 
 
@@ -126,7 +128,7 @@ def _place_clusters(
 ) -> np.ndarray:
     res = cfg.resources
     nest_clear = arena.nest_radius + res.nest_clearance
-    placed: list[np.ndarray] = []
+    placed = np.zeros((0, 2))
     # Larger clusters first: they are the hardest to fit, and rejection sampling fails fastest on them.
     order = sorted(range(len(plan)), key=lambda i: -plan[i][2])
     by_index: dict[int, np.ndarray] = {}
@@ -145,7 +147,7 @@ def _place_clusters(
             anchor = rng.uniform(lo, hi)
             cand = offsets + anchor
             if _fits(cand, placed, res.min_separation, nest_clear, arena.forage_half):
-                placed.append(cand)
+                placed = np.concatenate([placed, cand])
                 by_index[i] = cand
                 break
         else:

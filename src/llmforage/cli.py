@@ -1,0 +1,513 @@
+"""The ``llmforage`` command line (typer): run, layout, tune, probe, demo.
+
+Bad input (an unknown key, a value out of range, a layout that cannot fit, an unknown policy or backend)
+prints one clear message naming the field, exits with code 2 and writes nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from pydantic import ValidationError
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from llmforage import __version__
+from llmforage.config import (
+    DISTRIBUTIONS,
+    ConfigError,
+    SimConfig,
+    format_validation_error,
+    load_params,
+    load_sim_config,
+    merge,
+    paper_resources,
+)
+from llmforage.world.layout import LayoutError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="llmforage: decentralized swarm foraging with CPFA, GA-tuned CPFA and LLM-Foraging.",
+)
+out = Console()
+err = Console(stderr=True, soft_wrap=True)
+
+DEFAULT_PARAMS = Path(__file__).parent / "data" / "ga_cpfa_paper.toml"
+
+
+class UsageError(ValueError):
+    """Bad command-line input that is not a config field (a latency spec, a missing file)."""
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    errors: list[type[BaseException]] = [ConfigError, LayoutError, UsageError, ValidationError]
+    try:
+        from llmforage.llm.base import BackendConfigError
+
+        errors.append(BackendConfigError)
+    except ImportError:  # pragma: no cover - the llm layer always ships
+        pass
+    return tuple(errors)
+
+
+def fail(message: str) -> None:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+def guarded(fn):
+    """Run a command body; user errors become one message and exit code 2."""
+    try:
+        return fn()
+    except _user_errors() as exc:
+        if isinstance(exc, ValidationError):
+            fail(format_validation_error(exc, SimConfig))
+        fail(str(exc))
+
+
+# --- configuration from options -------------------------------------------------------------------
+
+
+def build_config(
+    config: Path | None,
+    robot: str | None,
+    robots: int | None,
+    arena: float | None,
+    resources: int | None,
+    distribution: str | None,
+    duration: float | None,
+    tick: float | None,
+    params: Path | None,
+    default_params: bool = True,
+) -> SimConfig:
+    base = load_sim_config(config) if config else SimConfig()
+    explicit_count = False
+    if config:
+        raw = tomllib.loads(Path(config).read_text())
+        explicit_count = "count" in raw.get("resources", {})
+        explicit_params = "params" in raw
+    else:
+        explicit_params = False
+    overrides: dict[str, dict[str, Any]] = {"trial": {}, "arena": {}, "resources": {}}
+    if robot is not None:
+        overrides["robot"] = robot  # type: ignore[assignment]
+    if robots is not None:
+        overrides["trial"]["robots"] = robots
+    if duration is not None:
+        overrides["trial"]["duration"] = duration
+    if tick is not None:
+        overrides["trial"]["tick"] = tick
+    if arena is not None:
+        overrides["arena"]["size"] = arena
+    if distribution is not None:
+        overrides["resources"]["distribution"] = distribution
+    if resources is not None:
+        overrides["resources"]["count"] = resources
+    elif not explicit_count:
+        size = arena if arena is not None else base.arena.size
+        if isinstance(size, int | float) and math.isfinite(size) and size > 0:
+            overrides["resources"]["count"] = paper_resources(float(size))
+    cfg = merge(base, **overrides)
+    if params is not None:
+        cfg = cfg.model_copy(update={"params": load_params(params)})
+    elif default_params and not explicit_params and DEFAULT_PARAMS.exists():
+        cfg = cfg.model_copy(update={"params": load_params(DEFAULT_PARAMS)})
+    return cfg
+
+
+def build_policy(
+    policy: str,
+    backend: str | None,
+    model: str | None,
+    base_url: str | None,
+    latency: str,
+    timeout: float,
+    concurrency: int | None,
+    replay: Path | None,
+):
+    from llmforage.policies import POLICIES, make_policy
+
+    if policy not in POLICIES:
+        raise UsageError(f"--policy = {policy!r}; allowed: {', '.join(sorted(POLICIES))}")
+    if policy == "llm":
+        from llmforage.llm.registry import backend_names
+        from llmforage.policies.llm import parse_latency
+
+        backend = backend or "embedded"
+        if backend not in backend_names():
+            raise UsageError(f"--backend = {backend!r}; allowed: {', '.join(backend_names())}")
+        try:
+            parse_latency(latency)
+        except ValueError as exc:
+            raise UsageError(f"--latency: {exc}") from exc
+        options: dict[str, Any] = {}
+        if model:
+            options["model"] = model
+        if base_url:
+            options["base_url"] = base_url
+        return make_policy(
+            "llm",
+            backend_factory=backend,
+            backend_options=options,
+            latency=latency,
+            timeout=timeout,
+            concurrency=concurrency,
+        )
+    if policy == "replay":
+        if replay is None:
+            raise UsageError("--policy replay needs --replay DECISIONS.jsonl (a decision log of an LLM run)")
+        if not replay.is_file():
+            raise UsageError(f"--replay {replay}: no such file")
+        return make_policy("replay", records=replay)
+    return make_policy(policy)
+
+
+def progress_bar(description: str, enabled: bool = True) -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
+        disable=not enabled,
+    )
+
+
+def print_run(result, console: Console = out) -> None:
+    table = Table(title=f"{result.policy} on {result.config.label()} ({result.config.robot})")
+    table.add_column("trial", justify="right")
+    table.add_column("seed", justify="right")
+    table.add_column("deposited", justify="right")
+    for i, t in enumerate(result.trials):
+        table.add_row(str(i), str(t.seed), str(t.deposited))
+    console.print(table)
+    s = result.summary()
+    console.print(
+        f"deposited: mean {s['mean']:.2f} ± {s['sd']:.2f} (sd), n = {s['n']}, "
+        f"min {s['min']}, max {s['max']}; wall {result.wall_time_s:.1f} s"
+    )
+    if result.llm:
+        print_llm_metrics(result.llm, console)
+
+
+def print_llm_metrics(m: dict[str, Any], console: Console = out) -> None:
+    lat = m.get("latency_s", {})
+    fb = m.get("fallbacks", {})
+    console.print(
+        f"LLM: {m.get('calls', 0)} calls, fallbacks {sum(fb.values()) if fb else 0} "
+        f"({', '.join(f'{k} {v}' for k, v in fb.items())}), infeasible {m.get('infeasible', 0)}, "
+        f"latency mean {lat.get('mean', 0):.3f} s p50 {lat.get('p50', 0):.3f} s p95 {lat.get('p95', 0):.3f} s, "
+        f"tokens in {m.get('tokens_in', 0)} out {m.get('tokens_out', 0)}, "
+        f"est. cost ${m.get('cost_usd', 0.0):.4f}"
+    )
+
+
+# --- commands ---------------------------------------------------------------------------------------
+
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML file with SimConfig tables")]
+RobotOpt = Annotated[str | None, typer.Option("--robot", help="robot preset: turtlebot3 (default), footbot")]
+RobotsOpt = Annotated[int | None, typer.Option("--robots", help="robots per trial (default 6)")]
+ArenaOpt = Annotated[float | None, typer.Option("--arena", help="arena side, m (default 8)")]
+ResourcesOpt = Annotated[
+    int | None, typer.Option("--resources", help="resource count (default: the paper's for the arena)")
+]
+DistOpt = Annotated[str | None, typer.Option("--distribution", help=f"one of {', '.join(DISTRIBUTIONS)}")]
+DurationOpt = Annotated[float | None, typer.Option("--duration", help="simulated seconds (default 1200)")]
+TickOpt = Annotated[float | None, typer.Option("--tick", help="integration step, s (default 0.1)")]
+ParamsOpt = Annotated[Path | None, typer.Option("--params", help="CPFA parameters TOML (llmforage tune)")]
+
+
+@app.command()
+def run(
+    config: ConfigOpt = None,
+    robot: RobotOpt = None,
+    robots: RobotsOpt = None,
+    arena: ArenaOpt = None,
+    resources: ResourcesOpt = None,
+    distribution: DistOpt = None,
+    duration: DurationOpt = None,
+    tick: TickOpt = None,
+    params: ParamsOpt = None,
+    trials: Annotated[int, typer.Option(help="number of trials")] = 10,
+    seed: Annotated[int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")] = None,
+    policy: Annotated[str, typer.Option(help="cpfa, llm, rules or replay")] = "cpfa",
+    backend: Annotated[str | None, typer.Option(help="LLM backend: embedded, openai, openai-compatible")] = None,
+    model: Annotated[str | None, typer.Option(help="LLM model name or GGUF path")] = None,
+    base_url: Annotated[str | None, typer.Option(help="base URL of an OpenAI-compatible server")] = None,
+    latency: Annotated[str, typer.Option(help="measured, fixed:<seconds> or none")] = "measured",
+    timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s")] = 30.0,
+    concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls")] = None,
+    replay: Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")] = None,
+    decisions: Annotated[Path | None, typer.Option(help="write the LLM decision log here (JSON lines)")] = None,
+    record: Annotated[Path | None, typer.Option(help="write a trajectory (.npz) here")] = None,
+    record_every: Annotated[int, typer.Option(help="ticks between recorded frames")] = 10,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
+) -> None:
+    """Run trials of one configuration and print deposits per trial and mean ± sd."""
+
+    def body() -> None:
+        from llmforage.experiments.runner import draw_seed, run_trials
+
+        if trials < 1:
+            raise UsageError(f"--trials = {trials}; allowed [1, 100000]")
+        if record is not None and record_every < 1:
+            raise UsageError(f"--record-every = {record_every}; allowed [1, 1000000]")
+        cfg = build_config(config, robot, robots, arena, resources, distribution, duration, tick, params)
+        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay)
+        base_seed = draw_seed() if seed is None else seed
+        if base_seed < 0:
+            raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
+        # Build the layouts first so a layout that cannot fit fails before any work or output.
+        from llmforage.world.layout import Arena, place_resources, start_poses
+
+        arena_obj = Arena.from_config(cfg)
+        start_poses(cfg.preset, cfg.trial.robots, arena_obj)
+        import numpy as np
+
+        place_resources(cfg, np.random.default_rng(0), arena_obj)
+        with progress_bar(f"{pol.name} × {trials} trials") as bar:
+            task = bar.add_task(f"{pol.name} × {trials} trials", total=1.0)
+            result = run_trials(
+                cfg,
+                pol,
+                trials,
+                base_seed,
+                record_every=record_every if record else 0,
+                progress=lambda f: bar.update(task, completed=f),
+            )
+        if record is not None and result.trajectory is not None:
+            result.trajectory.save(record)
+            result.extra["trajectory"] = str(record)
+        if decisions is not None and getattr(pol, "records", None) is not None:
+            from llmforage.decisions.log import save_decision_log
+
+            save_decision_log(pol.records, decisions)
+            result.extra["decision_log"] = str(decisions)
+        if hasattr(pol, "close"):
+            pol.close()
+        if as_json:
+            sys.stdout.write(json.dumps(result.as_dict()) + "\n")
+        else:
+            print_run(result)
+            if record is not None:
+                out.print(f"trajectory: {record}")
+            if decisions is not None:
+                out.print(f"decision log: {decisions}")
+
+    guarded(body)
+
+
+@app.command()
+def layout(
+    config: ConfigOpt = None,
+    robot: RobotOpt = None,
+    robots: RobotsOpt = None,
+    arena: ArenaOpt = None,
+    resources: ResourcesOpt = None,
+    seed: Annotated[int, typer.Option(help="trial seed whose layout is drawn")] = 0,
+    out_path: Annotated[Path, typer.Option("--out", help="PNG file to write")] = Path("layout.png"),
+) -> None:
+    """Write a PNG of the initial arena for each distribution (walls, nest, robots, resources; Fig. 3)."""
+
+    def body() -> None:
+        from llmforage.viz.layout import plot_layouts
+
+        cfgs = {
+            d: build_config(config, robot, robots, arena, resources, d, None, None, None, default_params=False)
+            for d in DISTRIBUTIONS
+        }
+        from llmforage.world.layout import Arena, place_resources
+
+        import numpy as np
+
+        for cfg in cfgs.values():
+            place_resources(cfg, np.random.default_rng(0), Arena.from_config(cfg))
+        path = plot_layouts(cfgs, seed, out_path)
+        out.print(f"layout: {path}")
+
+    guarded(body)
+
+
+@app.command()
+def tune(
+    preset: Annotated[str, typer.Option(help="GA settings preset: paper")] = "paper",
+    population: Annotated[int | None, typer.Option(help="genomes per generation")] = None,
+    generations: Annotated[int | None, typer.Option(help="generations")] = None,
+    ga_trials: Annotated[int | None, typer.Option("--trials", help="trials per genome")] = None,
+    duration: Annotated[float | None, typer.Option(help="trial duration, s")] = None,
+    seed: Annotated[int | None, typer.Option(help="GA seed (default: drawn and recorded)")] = None,
+    elites: Annotated[int | None, typer.Option(help="elites kept per generation")] = None,
+    mutation_sigma: Annotated[float | None, typer.Option(help="σ as a fraction of each upper bound")] = None,
+    mutation_prob: Annotated[float | None, typer.Option(help="per-gene mutation probability")] = None,
+    swap_prob: Annotated[float | None, typer.Option(help="uniform-crossover swap probability")] = None,
+    tournament_size: Annotated[int | None, typer.Option(help="tournament size")] = None,
+    config: ConfigOpt = None,
+    robot: RobotOpt = None,
+    robots: RobotsOpt = None,
+    arena: ArenaOpt = None,
+    resources: ResourcesOpt = None,
+    distribution: DistOpt = None,
+    per_config: Annotated[bool, typer.Option("--per-config", help="tune every cell of --grid")] = False,
+    grid: Annotated[str, typer.Option(help="grid for --per-config: paper")] = "paper",
+    workers: Annotated[int, typer.Option(help="processes for --per-config")] = 2,
+    checkpoint: Annotated[Path | None, typer.Option(help="checkpoint file (single configuration)")] = None,
+    resume: Annotated[bool, typer.Option(help="continue from the checkpoint(s)")] = False,
+    out_dir: Annotated[Path, typer.Option("--out", help="output folder")] = Path("tuned"),
+) -> None:
+    """Tune the 7 CPFA parameters with the GA (paper Sec. 5.1) and write a parameters TOML."""
+
+    def body() -> None:
+        from llmforage.config import paper_training_cell, validate
+        from llmforage.tuning import GASettings, cost_comparison, plot_fitness, run_ga, write_params_file
+        from llmforage.tuning.engine_eval import make_evaluator
+
+        if preset != "paper":
+            raise UsageError(f"--preset = {preset!r}; allowed: paper")
+        overrides = {
+            k: v
+            for k, v in {
+                "population": population,
+                "generations": generations,
+                "trials": ga_trials,
+                "duration": duration,
+                "seed": seed,
+                "elites": elites,
+                "mutation_sigma": mutation_sigma,
+                "mutation_prob": mutation_prob,
+                "swap_prob": swap_prob,
+                "tournament_size": tournament_size,
+            }.items()
+            if v is not None
+        }
+        settings = validate(GASettings, {**GASettings.paper().model_dump(), **overrides})
+        if settings.seed is None:
+            from llmforage.experiments.runner import draw_seed
+
+            settings = settings.model_copy(update={"seed": draw_seed()})
+        if per_config:
+            from concurrent.futures import ProcessPoolExecutor
+
+            from llmforage.tuning import paper_cells, tune_many
+
+            if grid != "paper":
+                raise UsageError(f"--grid = {grid!r}; allowed: paper")
+            cells = paper_cells()
+            err.print(f"tuning {len(cells)} configurations with {workers} workers …")
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                files = tune_many(cells, settings, make_evaluator, executor=pool, out_dir=out_dir, resume=resume)
+            for label, path in files.items():
+                out.print(f"{label}: {path}")
+            comparison = cost_comparison(settings, 0.0, cells=len(cells))
+            out.print(f"paper cost model for {len(cells)} cells: {comparison.gazebo_hours:,.0f} Gazebo hours")
+            return
+        if config or any(v is not None for v in (robot, robots, arena, resources, distribution)):
+            training = build_config(
+                config, robot, robots, arena, resources, distribution, settings.duration, None, None, False
+            )
+        else:
+            training = paper_training_cell(duration=settings.duration)
+        evaluator = make_evaluator(training)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with progress_bar("GA") as bar:
+            task = bar.add_task("GA generations", total=settings.generations)
+
+            def report(stats) -> None:
+                bar.update(
+                    task,
+                    completed=stats.generation,
+                    description=f"GA gen {stats.generation}/{stats.generations} best {stats.best_fitness:.1f}",
+                )
+
+            result = run_ga(settings, evaluator, checkpoint=checkpoint, resume=resume, progress=report)
+        params_path = write_params_file(
+            out_dir / "ga_cpfa.toml", result, settings, training.model_dump(mode="json")
+        )
+        plot_path = plot_fitness(result, out_dir / "ga_cpfa_fitness.png")
+        table = Table(title=f"GA on {training.label()}: best fitness {result.best_fitness:.2f}")
+        table.add_column("generation", justify="right")
+        table.add_column("best", justify="right")
+        table.add_column("mean", justify="right")
+        for g, (b, m) in enumerate(
+            zip(result.best_fitness_by_generation, result.mean_fitness_by_generation, strict=True)
+        ):
+            table.add_row(str(g + 1), f"{b:.2f}", f"{m:.2f}")
+        out.print(table)
+        for name, value in result.best_params.model_dump().items():
+            out.print(f"  {name} = {value:.6g}")
+        out.print(cost_comparison(settings, result.wall_time_s).format())
+        out.print(f"parameters: {params_path}\nfitness plot: {plot_path}")
+
+    guarded(body)
+
+
+@app.command()
+def probe(
+    backend: Annotated[str, typer.Option(help="LLM backend")] = "embedded",
+    model: Annotated[str | None, typer.Option(help="model name or GGUF path")] = None,
+    base_url: Annotated[str | None, typer.Option(help="OpenAI-compatible base URL")] = None,
+    samples: Annotated[int, typer.Option(help="samples per input variation (sampling backends)")] = 8,
+    threshold: Annotated[float, typer.Option(help="flag a model whose choices move less than this")] = 0.05,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON only")] = False,
+) -> None:
+    """Measure how much a model's decisions move with its inputs; flag a model that barely reacts."""
+
+    def body() -> None:
+        from llmforage.llm.probe import probe as run_probe
+        from llmforage.llm.registry import backend_names, create_backend
+
+        if backend not in backend_names():
+            raise UsageError(f"--backend = {backend!r}; allowed: {', '.join(backend_names())}")
+        options: dict[str, Any] = {}
+        if model:
+            options["model"] = model
+        if base_url:
+            options["base_url"] = base_url
+        report = run_probe(create_backend(backend, **options), samples=samples, threshold=threshold)
+        if as_json:
+            sys.stdout.write(json.dumps(report, default=str) + "\n")
+            return
+        out.print_json(json.dumps(report, default=str))
+
+    guarded(body)
+
+
+@app.command()
+def demo(
+    out_dir: Annotated[Path, typer.Option("--out", help="output folder")] = Path("out/demo"),
+    trials: Annotated[int, typer.Option(help="trials per policy")] = 3,
+    duration: Annotated[float, typer.Option(help="simulated seconds per trial")] = 300.0,
+    seed: Annotated[int, typer.Option(help="base seed")] = 2026,
+    llm: Annotated[bool, typer.Option(help="include LLM-Foraging with the embedded model")] = True,
+) -> None:
+    """The main job: LLM-Foraging vs GA-CPFA vs rules on one small configuration, with pictures."""
+
+    def body() -> None:
+        from llmforage.experiments.demo import run_demo
+
+        run_demo(out_dir, trials=trials, duration=duration, seed=seed, with_llm=llm, console=out, err=err)
+
+    guarded(body)
+
+
+@app.command()
+def version() -> None:
+    """Print the llmforage version."""
+    out.print(__version__)
+
+
+def main() -> None:  # the console-script entry point
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
