@@ -11,10 +11,10 @@ The probe asks the model about pairs of synthetic observations that differ in on
 
 and measures the total-variation distance TV(p, q) = 1/2 sum_a |p(a) - q(a)| between the two action
 distributions. The distributions come from the model's token probabilities where the backend reports them
-(embedded logits mode: exact, so one call per robot suffices) and from ``n`` sampled answers otherwise. For
-sampled answers the TV between the two halves of one variant's samples -- same inputs, so pure sampling
-noise -- is reported too, and a factor only counts as reacting when its TV beats both the threshold and
-that noise. A model none of whose factors reacts is flagged ``insensitive``.
+(embedded logits mode: exact, so one call per robot suffices) and from ``samples`` sampled answers
+otherwise. For sampled answers the TV between the two halves of one variant's samples -- same inputs, so
+pure sampling noise -- is reported too, and a factor only counts as reacting when its TV beats both the
+threshold and that noise. A model none of whose factors reacts is flagged ``insensitive``.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def _distribution(outcomes: list[CallOutcome], allowed: tuple[str, ...]) -> tupl
 
 def probe(
     backend_factory: Backend | str = "embedded",
-    n: int = 20,
+    samples: int = 20,
     *,
     threshold: float = DEFAULT_THRESHOLD,
     timeout: float = 30.0,
@@ -94,12 +94,12 @@ def probe(
 ) -> dict[str, Any]:
     """Probe how much the backend's decisions move with resource density, pheromones and search time.
 
-    ``n`` answers per variant (robots ``tb0_0 .. tb0_{n-1}``, each with its own client). Returns a
+    ``samples`` answers per variant (robots ``tb0_0``, ``tb0_1``, ..., each with its own client). Returns a
     JSON-ready dict: per factor the two distributions, their TV distance and whether it reacts; overall
     ``max_tv``, ``mean_tv``, ``insensitive`` (no factor reacts) and the failed-call count.
     """
-    if n < 1:
-        raise ValueError(f"probe needs n >= 1 answers per variant, not {n}")
+    if samples < 1:
+        raise ValueError(f"probe needs samples >= 1 answers per variant, not {samples}")
     backend = (
         create_backend(backend_factory, **(backend_options or {}))
         if isinstance(backend_factory, str)
@@ -118,7 +118,9 @@ def probe(
             schema, name = answer_schema(factor.event), schema_name(factor.event)
             variants = {}
             for variant_index, (label, overrides) in enumerate((("low", factor.low), ("high", factor.high))):
-                rows = [{"event": factor.event, "robot": i, "seeds": seed, **overrides} for i in range(n)]
+                rows = [
+                    {"event": factor.event, "robot": i, "seeds": seed, **overrides} for i in range(samples)
+                ]
                 jobs = []
                 for observation in observations_from_batch(synthetic_batch(rows)):
                     system, user = build_prompt(observation)
@@ -142,8 +144,8 @@ def probe(
             methods |= {method_low, method_high}
             tv = total_variation(p_low, p_high)
             noise = 0.0
-            if "sampling" in (method_low, method_high) and n >= 4:
-                half = n // 2
+            if "sampling" in (method_low, method_high) and samples >= 4:
+                half = samples // 2
                 noise = total_variation(
                     _distribution(variants["low"][:half], allowed)[0],
                     _distribution(variants["low"][half : 2 * half], allowed)[0],
@@ -163,7 +165,7 @@ def probe(
     tvs = [f["tv"] for f in factors.values()]
     return {
         **(backend.describe() if hasattr(backend, "describe") else {"backend": str(backend)}),
-        "n": n,
+        "samples": samples,
         "threshold": threshold,
         "method": "+".join(sorted(methods - {"none"})) or "none",
         "factors": factors,
@@ -171,6 +173,6 @@ def probe(
         "mean_tv": sum(tvs) / len(tvs),
         "insensitive": not any(f["reacts"] for f in factors.values()),
         "unresponsive_factors": [name for name, f in factors.items() if not f["reacts"]],
-        "calls": 2 * n * len(FACTORS),
+        "calls": 2 * samples * len(FACTORS),
         "failures": failures,
     }
