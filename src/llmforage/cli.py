@@ -201,12 +201,12 @@ def print_run(result, console: Console = out) -> None:
 
 
 def print_llm_metrics(m: dict[str, Any], console: Console = out) -> None:
-    lat = m.get("latency_s", {})
     fb = m.get("fallbacks", {})
     console.print(
-        f"LLM: {m.get('calls', 0)} calls, fallbacks {sum(fb.values()) if fb else 0} "
-        f"({', '.join(f'{k} {v}' for k, v in fb.items())}), infeasible {m.get('infeasible', 0)}, "
-        f"latency mean {lat.get('mean', 0):.3f} s p50 {lat.get('p50', 0):.3f} s p95 {lat.get('p95', 0):.3f} s, "
+        f"LLM ({m.get('backend', '?')} {m.get('model', '')}): {m.get('calls', 0)} calls, "
+        f"fallbacks {m.get('fallbacks_total', 0)} ({', '.join(f'{k} {v}' for k, v in fb.items())}), "
+        f"infeasible {m.get('infeasible', 0)}, latency mean {m.get('latency_mean_s', 0):.3f} s "
+        f"p50 {m.get('latency_p50_s', 0):.3f} s p95 {m.get('latency_p95_s', 0):.3f} s, "
         f"tokens in {m.get('tokens_in', 0)} out {m.get('tokens_out', 0)}, "
         f"est. cost ${m.get('cost_usd', 0.0):.4f}"
     )
@@ -239,16 +239,22 @@ def run(
     tick: TickOpt = None,
     params: ParamsOpt = None,
     trials: Annotated[int, typer.Option(help="number of trials")] = 10,
-    seed: Annotated[int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")
+    ] = None,
     policy: Annotated[str, typer.Option(help="cpfa, llm, rules or replay")] = "cpfa",
-    backend: Annotated[str | None, typer.Option(help="LLM backend: embedded, openai, openai-compatible")] = None,
+    backend: Annotated[
+        str | None, typer.Option(help="LLM backend: embedded, openai, openai-compatible")
+    ] = None,
     model: Annotated[str | None, typer.Option(help="LLM model name or GGUF path")] = None,
     base_url: Annotated[str | None, typer.Option(help="base URL of an OpenAI-compatible server")] = None,
     latency: Annotated[str, typer.Option(help="measured, fixed:<seconds> or none")] = "measured",
     timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s")] = 30.0,
     concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls")] = None,
     replay: Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")] = None,
-    decisions: Annotated[Path | None, typer.Option(help="write the LLM decision log here (JSON lines)")] = None,
+    decisions: Annotated[
+        Path | None, typer.Option(help="write the LLM decision log here (JSON lines)")
+    ] = None,
     record: Annotated[Path | None, typer.Option(help="write a trajectory (.npz) here")] = None,
     record_every: Annotated[int, typer.Option(help="ticks between recorded frames")] = 10,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
@@ -323,7 +329,9 @@ def layout(
         from llmforage.viz.layout import plot_layouts
 
         cfgs = {
-            d: build_config(config, robot, robots, arena, resources, d, None, None, None, default_params=False)
+            d: build_config(
+                config, robot, robots, arena, resources, d, None, None, None, default_params=False
+            )
             for d in DISTRIBUTIONS
         }
         from llmforage.world.layout import Arena, place_resources
@@ -404,7 +412,9 @@ def tune(
             cells = paper_cells()
             err.print(f"tuning {len(cells)} configurations with {workers} workers …")
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                files = tune_many(cells, settings, make_evaluator, executor=pool, out_dir=out_dir, resume=resume)
+                files = tune_many(
+                    cells, settings, make_evaluator, executor=pool, out_dir=out_dir, resume=resume
+                )
             for label, path in files.items():
                 out.print(f"{label}: {path}")
             comparison = cost_comparison(settings, 0.0, cells=len(cells))

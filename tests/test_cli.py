@@ -1,0 +1,140 @@
+"""The command line: output contracts (--json), bad input (exit 2, nothing written), records, tune."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from llmforage.cli import app
+from llmforage.engine.trajectory import Trajectory
+
+runner = CliRunner()
+
+
+def invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def test_run_json_prints_one_object_with_seeds_and_summary():
+    res = invoke("run", "--trials", "3", "--seed", "5", "--duration", "60", "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)  # stdout holds the JSON object and nothing else
+    assert [t["seed"] for t in data["trials"]] == [5, 6, 7]
+    deposited = [t["deposited"] for t in data["trials"]]
+    assert data["summary"]["mean"] == pytest.approx(np.mean(deposited))
+    assert data["summary"]["n"] == 3
+    assert data["config"]["resources"]["count"] == 128  # the paper's count for the default 8 m arena
+
+
+def test_run_is_reproducible_from_the_printed_seed():
+    first = json.loads(invoke("run", "--trials", "2", "--duration", "60", "--json").stdout)
+    again = json.loads(
+        invoke("run", "--trials", "2", "--duration", "60", "--json", "--seed", str(first["base_seed"])).stdout
+    )
+    assert [t["deposited"] for t in first["trials"]] == [t["deposited"] for t in again["trials"]]
+
+
+@pytest.mark.parametrize(("arena", "expected"), [("6", 64), ("8", 128), ("10", 256)], ids=["6m", "8m", "10m"])
+def test_resources_default_to_the_papers_count(arena, expected):
+    res = invoke("run", "--arena", arena, "--trials", "1", "--duration", "1", "--json", "--seed", "0")
+    assert json.loads(res.stdout)["config"]["resources"]["count"] == expected
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--robots", "0"], "trial.robots"),
+        (["--distribution", "spiral"], "resources.distribution"),
+        (["--arena", "3", "--resources", "5000"], "resources.count = 5000"),
+        (["--tick", "0.3"], "trial.tick"),
+        (["--duration", "-1"], "trial.duration"),
+        (["--policy", "oracle"], "--policy"),
+        (["--policy", "llm", "--latency", "sometimes"], "--latency"),
+        (["--robot", "roomba"], "robot"),
+    ],
+)
+def test_bad_input_exits_2_with_the_field_and_writes_nothing(tmp_path, args, needle):
+    record = tmp_path / "run.npz"
+    res = invoke("run", "--trials", "1", "--duration", "10", "--record", str(record), *args)
+    assert res.exit_code == 2
+    assert needle in res.stderr
+    assert not record.exists()
+    assert res.stdout == ""
+
+
+def test_unknown_key_in_config_file(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[arena]\nsize = 8\nwals = true\n")
+    res = invoke("run", "--config", str(cfg))
+    assert res.exit_code == 2
+    assert "arena.wals: unknown key" in res.stderr
+
+
+def test_config_file_and_params_file(tmp_path):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(
+        '[arena]\nsize = 6\n[resources]\ndistribution = "random"\ncount = 40\n[trial]\nrobots = 3\n'
+    )
+    params = tmp_path / "params.toml"
+    params.write_text("[params]\np_s = 0.9\np_r = 0.0\n")
+    res = invoke("run", "--config", str(cfg), "--params", str(params), "--trials", "1", "--duration", "30",
+                 "--json", "--seed", "1")  # fmt: skip
+    data = json.loads(res.stdout)
+    assert data["config"]["resources"] == {
+        **data["config"]["resources"],
+        "count": 40,
+        "distribution": "random",
+    }
+    assert data["config"]["trial"]["robots"] == 3
+    assert data["config"]["params"]["p_s"] == 0.9
+    bad = tmp_path / "bad_params.toml"
+    bad.write_text("[params]\np_s = 1.5\n")
+    res = invoke("run", "--params", str(bad))
+    assert res.exit_code == 2
+    assert "params.p_s" in res.stderr and "[0, 1]" in res.stderr
+
+
+def test_record_writes_a_trajectory_that_loads(tmp_path):
+    record = tmp_path / "traj.npz"
+    res = invoke("run", "--trials", "2", "--duration", "30", "--seed", "3", "--record", str(record),
+                 "--record-every", "5", "--json")  # fmt: skip
+    assert res.exit_code == 0
+    traj = Trajectory.load(record)
+    assert traj.poses.shape[:3] == (30 * 10 // 5 + 1, 2, 6)
+    assert list(traj.seeds) == [3, 4]
+
+
+def test_footbot_preset_runs():
+    res = invoke("run", "--robot", "footbot", "--arena", "10", "--resources", "256", "--trials", "1",
+                 "--duration", "120", "--json", "--seed", "0")  # fmt: skip
+    data = json.loads(res.stdout)
+    assert data["config"]["robot"] == "footbot"
+
+
+def test_layout_writes_png(tmp_path):
+    out = tmp_path / "layout.png"
+    res = invoke("layout", "--arena", "6", "--seed", "1", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_tune_writes_params_the_run_command_accepts(tmp_path):
+    res = invoke("tune", "--population", "4", "--generations", "2", "--trials", "2", "--duration", "60",
+                 "--seed", "3", "--out", str(tmp_path))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    params = tmp_path / "ga_cpfa.toml"
+    data = tomllib.loads(params.read_text())
+    assert data["provenance"]["seed"] == 3
+    assert "Gazebo" in res.stdout
+    run = invoke("run", "--params", str(params), "--trials", "1", "--duration", "10", "--json")
+    assert json.loads(run.stdout)["config"]["params"]["p_s"] == pytest.approx(data["params"]["p_s"])
+
+
+def test_tune_rejects_bad_settings():
+    res = invoke("tune", "--population", "1")
+    assert res.exit_code == 2
+    assert "population" in res.stderr
