@@ -334,9 +334,9 @@ def layout(
             )
             for d in DISTRIBUTIONS
         }
-        from llmforage.world.layout import Arena, place_resources
-
         import numpy as np
+
+        from llmforage.world.layout import Arena, place_resources
 
         for cfg in cfgs.values():
             place_resources(cfg, np.random.default_rng(0), Arena.from_config(cfg))
@@ -435,7 +435,7 @@ def tune(
                 bar.update(
                     task,
                     completed=stats.generation,
-                    description=f"GA gen {stats.generation}/{stats.generations} best {stats.best_fitness:.1f}",
+                    description=f"GA {stats.generation}/{stats.generations} best {stats.best_fitness:.1f}",
                 )
 
             result = run_ga(settings, evaluator, checkpoint=checkpoint, resume=resume, progress=report)

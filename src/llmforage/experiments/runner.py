@@ -88,7 +88,7 @@ def run_trials(
     record_every: int = 0,
     progress: Callable[[float], None] | None = None,
 ) -> RunResult:
-    """All trials as one batch (trials run in parallel over cores; LLM calls of all trials go out together)."""
+    """All trials as one batch: trials run in parallel over cores; LLM calls of all trials go out together."""
     if base_seed is None:
         base_seed = draw_seed()
     cfg = prepare_config(cfg, policy)
