@@ -346,6 +346,12 @@ def layout(
     guarded(body)
 
 
+def _one_thread() -> None:
+    import numba
+
+    numba.set_num_threads(1)
+
+
 @app.command()
 def tune(
     preset: Annotated[str, typer.Option(help="GA settings preset: paper")] = "paper",
@@ -403,6 +409,7 @@ def tune(
 
             settings = settings.model_copy(update={"seed": draw_seed()})
         if per_config:
+            import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
             from llmforage.tuning import paper_cells, tune_many
@@ -411,7 +418,11 @@ def tune(
                 raise UsageError(f"--grid = {grid!r}; allowed: paper")
             cells = paper_cells()
             err.print(f"tuning {len(cells)} configurations with {workers} workers …")
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # spawn, not fork: numba's workqueue threading layer must not be forked once started; and one
+            # numba thread per worker, since the workers already fill the cores.
+            context = multiprocessing.get_context("spawn")
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_thread)
+            with pool:
                 files = tune_many(
                     cells, settings, make_evaluator, executor=pool, out_dir=out_dir, resume=resume
                 )
