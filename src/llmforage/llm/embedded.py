@@ -244,10 +244,15 @@ class EmbeddedBackend(Backend):
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "mode": self.mode, "path": str(self.path), "pick": self.pick}
 
-    def close(self) -> None:
+    def close(self, wait_s: float = 120.0) -> None:
+        """Free the model instances, each once it is back in the pool: a call that outlived its budget may
+        still be running on a worker thread, and freeing its model under it would crash the process."""
         with self._lock:
-            for instance in self._instances:
-                instance.llm.close()
+            for _ in range(len(self._instances)):
+                try:
+                    self._pool.get(timeout=wait_s).llm.close()
+                except queue.Empty:  # still busy after wait_s: leak it rather than crash
+                    break
             self._instances.clear()
 
     def borrow(self, timeout: float) -> _ModelInstance:

@@ -1,0 +1,96 @@
+"""probe(): total-variation distance of action distributions across input variations."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from llm_server import LoopbackLLMServer, default_answer
+from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.probe import FACTORS, probe, total_variation
+
+
+class ScriptedBackend(Backend):
+    """Answers with ``choose(observation, request)``; optionally reports probabilities (logits style)."""
+
+    name = "scripted"
+    model = "scripted"
+
+    def __init__(self, choose, probs=None):
+        self.choose, self.probs = choose, probs
+
+    def __call__(self, robot_id: str):
+        backend = self
+
+        class Client(ClientBase):
+            def complete(self, request: LLMRequest) -> LLMReply:
+                observation = json.loads(request.user)
+                action = backend.choose(observation, request)
+                probs = backend.probs(observation, request) if backend.probs else None
+                text = json.dumps({"action": action, "rationale": ""})
+                return LLMReply(text, 1, 1, 0.0, action=action, action_probs=probs)
+
+        return Client(robot_id)
+
+
+def test_total_variation():
+    assert total_variation({"a": 1.0}, {"b": 1.0}) == 1.0
+    assert total_variation({"a": 0.5, "b": 0.5}, {"a": 0.5, "b": 0.5}) == 0.0
+    assert total_variation({"a": 0.7, "b": 0.3}, {"a": 0.4, "b": 0.6}) == pytest.approx(0.3)
+
+
+def test_a_model_that_reads_its_inputs_reacts_to_every_factor():
+    report = probe(ScriptedBackend(lambda obs, _r: default_answer(obs)), samples=6)
+    assert report["insensitive"] is False and report["unresponsive_factors"] == []
+    assert report["max_tv"] == report["mean_tv"] == 1.0
+    assert set(report["factors"]) == {f.name for f in FACTORS}
+    assert report["method"] == "sampling" and report["failures"] == 0
+    json.dumps(report)  # JSON-ready for the CLI
+
+
+def test_a_model_that_ignores_its_inputs_is_flagged():
+    report = probe(ScriptedBackend(lambda _obs, request: request.allowed[0]), samples=6)
+    assert report["insensitive"] is True and report["max_tv"] == 0.0
+    assert report["unresponsive_factors"] == [f.name for f in FACTORS]
+
+
+def test_probabilities_are_used_where_the_backend_reports_them():
+    def probs(observation, request):
+        # Reacts to search time only, and only a little (TV 0.1): above the 0.05 threshold.
+        shift = 0.1 if observation.get("elapsed_search_sec", 0) > 300 else 0.0
+        p = np.full(len(request.allowed), 1 / len(request.allowed))
+        p[0] -= shift
+        p[-1] += shift
+        return dict(zip(request.allowed, p.tolist(), strict=True))
+
+    backend = ScriptedBackend(lambda _obs, request: request.allowed[0], probs=probs)
+    report = probe(backend, samples=2)
+    assert report["method"] == "logits"
+    assert report["factors"]["search_time"]["tv"] == pytest.approx(0.1)
+    assert report["factors"]["search_time"]["reacts"] and report["factors"]["search_time"]["noise_tv"] == 0.0
+    assert report["unresponsive_factors"] == ["resource_density", "pheromone_count"]
+    assert not report["insensitive"]
+    assert probe(backend, samples=2, threshold=0.2)["insensitive"]
+
+
+def test_sampling_noise_is_measured_for_sampled_answers():
+    rng = np.random.default_rng(0)
+    report = probe(ScriptedBackend(lambda _obs, request: str(rng.choice(request.allowed))), samples=16)
+    assert report["method"] == "sampling"
+    assert any(f["noise_tv"] > 0 for f in report["factors"].values())
+    for factor in report["factors"].values():
+        assert factor["reacts"] == (factor["tv"] >= 0.05 and factor["tv"] > factor["noise_tv"])
+
+
+def test_probe_over_the_real_sdk_on_the_loopback_server():
+    pytest.importorskip("openai")
+    from llmforage.llm.openai_chat import OpenAICompatibleBackend
+
+    with LoopbackLLMServer() as server:
+        report = probe(OpenAICompatibleBackend("loopback-model", base_url=server.base_url), samples=3)
+        assert len(server.requests) == report["calls"] == 2 * 3 * len(FACTORS)
+    assert report["backend"] == "openai-compatible" and not report["insensitive"]
+    with pytest.raises(ValueError, match="samples >= 1"):
+        probe(ScriptedBackend(lambda _o, r: r.allowed[0]), samples=0)
