@@ -1,0 +1,283 @@
+"""Layout pictures, animations, snapshots and the HTML viewer make real files that show the recorded data.
+
+The pictures are checked by their pixels (the nest is red where the walls' centre is, every resource is a
+black dot where the world layer put it) and the viewer's script is run under node against stub DOM objects,
+so its replay logic is compared with ``Trajectory.items_alive_at`` / ``pheromones_at`` frame by frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from llmforage.config.presets import paper_cell
+from llmforage.engine.sim import Simulation
+from llmforage.policies.cpfa import CPFAPolicy
+from llmforage.viz import animate as anim
+from llmforage.viz.html import viewer_data, write_viewer
+from llmforage.viz.layout import initial_layout, plot_layout, plot_layouts
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SEED = 3
+
+
+@pytest.fixture(scope="module")
+def traj():
+    # Two trials of different team sizes, so trial 1 has padded robot slots the pictures must skip.
+    cfgs = [
+        paper_cell(6, 6.0, "clustered", duration=60.0),
+        paper_cell(4, 6.0, "random", duration=60.0),
+    ]
+    sim = Simulation(cfgs, [SEED, SEED + 1], record_every=10)
+    sim.run(CPFAPolicy())
+    return sim.trajectory()
+
+
+def _rgb(path) -> np.ndarray:
+    return np.asarray(Image.open(path).convert("RGB")).astype(int)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    idx = np.flatnonzero(mask)
+    if not len(idx):
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    starts = np.r_[idx[0], idx[breaks + 1]]
+    ends = np.r_[idx[breaks], idx[-1]]
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _wall_frame(img: np.ndarray) -> tuple[float, float, float]:
+    """Centre (x, y) in pixels and pixels per metre-side of the one dark square in a layout picture."""
+    dark = (img < 90).all(axis=2) & (img > 15).any(axis=2)  # the wall grey, not pure-black resources
+    cols = _runs(dark.sum(axis=0) > 0.4 * img.shape[0])
+    rows = _runs(dark.sum(axis=1) > 0.4 * img.shape[1])
+    assert len(cols) == 2 and len(rows) == 2, (cols, rows)
+    left, right = (sum(c) / 2 for c in cols)
+    top, bottom = (sum(r) / 2 for r in rows)
+    assert abs((right - left) - (bottom - top)) <= 2  # square
+    return (left + right) / 2, (top + bottom) / 2, right - left
+
+
+# --- layout ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("distribution", ["clustered", "powerlaw", "random"])
+def test_initial_layout_is_the_trials_layout(distribution):
+    cfg = paper_cell(6, 8.0, distribution, duration=1.0)
+    layout = initial_layout(cfg, 11)
+    sim = Simulation(cfg, [11])
+    np.testing.assert_array_equal(layout.items, sim.layouts[0])
+    assert layout.poses.shape == (6, 3)
+    assert not np.array_equal(initial_layout(cfg, 12).items, layout.items)
+
+
+@pytest.mark.parametrize("distribution", ["clustered", "random"])
+def test_layout_png_has_red_nest_at_centre_and_black_resources_where_placed(tmp_path, distribution):
+    cfg = paper_cell(4, 6.0, distribution)
+    path = plot_layout(cfg, 5, tmp_path / "layout.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    img = _rgb(path)
+    cx, cy, side = _wall_frame(img)
+    ppm = side / cfg.arena.size
+
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    ys, xs = np.nonzero(red)
+    assert abs(xs.mean() - cx) < 2 and abs(ys.mean() - cy) < 2
+    nest_px = cfg.preset.nest_radius * ppm
+    assert red.sum() == pytest.approx(math.pi * nest_px**2, rel=0.15)
+    assert np.hypot(xs - cx, ys - cy).max() < nest_px + 2
+
+    items = initial_layout(cfg, 5).items
+    px = np.round(cx + items[:, 0] * ppm).astype(int)
+    py = np.round(cy - items[:, 1] * ppm).astype(int)
+    black = (img < 20).all(axis=2)
+    assert black[py, px].mean() >= 0.97
+    inside = black[
+        int(cy - side / 2) + 4 : int(cy + side / 2) - 4, int(cx - side / 2) + 4 : int(cx + side / 2) - 4
+    ]
+    per_item = inside.sum() / len(items)
+    assert 0.5 * math.pi * (0.04 * ppm) ** 2 < per_item < 2.0 * math.pi * (0.04 * ppm) ** 2
+
+
+def test_plot_layouts_one_panel_per_distribution(tmp_path):
+    cfgs = {d: paper_cell(6, 8.0, d) for d in ("random", "clustered", "powerlaw")}
+    path = plot_layouts(cfgs, 7, tmp_path / "layouts.png")
+    img = _rgb(path)
+    assert img.shape[1] > 2.5 * img.shape[0]
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    row = int(np.nonzero(red)[0].mean())
+    assert len(_runs(red[row])) == 3
+    with pytest.raises(ValueError, match="distribution"):
+        plot_layouts({"clustered": paper_cell(6, 8.0, "random")}, 7, tmp_path / "bad.png")
+
+
+# --- animation and snapshots -----------------------------------------------------------------------
+
+
+def test_frame_indices_downsample_and_cap():
+    assert len(anim.frame_indices(61)) == 61
+    np.testing.assert_array_equal(anim.frame_indices(61, 3), np.arange(0, 61, 3))
+    capped = anim.frame_indices(61, 1, max_frames=10)
+    assert len(capped) <= 10 and capped[0] == 0 and capped[-1] >= 61 - math.ceil(61 / 10)
+    assert len(anim.frame_indices(61, 5, max_frames=100)) == 13
+    with pytest.raises(ValueError):
+        anim.frame_indices(61, 0)
+
+
+@pytest.mark.parametrize(("trial", "every", "max_frames"), [(0, 3, None), (1, 1, 10)])
+def test_gif_has_the_requested_frames(tmp_path, traj, trial, every, max_frames):
+    path = anim.animate(traj, trial, tmp_path / "trial.gif", fps=10, every=every, max_frames=max_frames)
+    assert path.read_bytes()[:6] == b"GIF89a"
+    with Image.open(path) as gif:
+        assert gif.n_frames == len(anim.frame_indices(traj.poses.shape[0], every, max_frames))
+        assert gif.info["duration"] == 100
+        assert gif.info.get("loop") == 0
+
+
+def test_blitted_frame_equals_a_full_redraw(traj):
+    frames = np.array([0, 30, 60])
+    fig, scene = anim._scene_figure(traj, 0, 20.0, 60)
+    blitted = list(anim._render_frames(fig, scene, frames))
+    for frame, picture in zip(frames, blitted, strict=True):
+        fig2, scene2 = anim._scene_figure(traj, 0, 20.0, 60)
+        scene2.update(int(frame))
+        fig2.canvas.draw()
+        full = np.asarray(fig2.canvas.buffer_rgba())[..., :3]
+        assert np.abs(full.astype(int) - picture.astype(int)).mean() < 0.5
+
+
+def test_snapshot_shows_picked_up_resources_gone(tmp_path, traj):
+    start = anim.snapshot(traj, 0, 0.0, tmp_path / "t0.png")
+    end = anim.snapshot(traj, 0, 60.0, tmp_path / "t60.png")
+    assert start.read_bytes()[:8] == PNG_MAGIC
+    alive_end = int(traj.items_alive_at(0, 60.0).sum())
+    assert alive_end < len(traj.items[0])  # the trial did pick some up
+    black0 = (_rgb(start) < 20).all(axis=2).sum()
+    black1 = (_rgb(end) < 20).all(axis=2).sum()
+    assert black1 < black0
+
+
+def test_animation_errors(tmp_path, traj, monkeypatch):
+    with pytest.raises(ValueError, match="not supported"):
+        anim.animate(traj, 0, tmp_path / "a.avi")
+    with pytest.raises(ValueError, match="trial"):
+        anim.animate(traj, 2, tmp_path / "a.gif")
+    monkeypatch.setattr(anim.shutil, "which", lambda name: None)
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
+    with pytest.raises(anim.MissingFFmpegError, match="ffmpeg"):
+        anim.animate(traj, 0, tmp_path / "a.mp4")
+    assert not (tmp_path / "a.mp4").exists()
+
+
+def test_animate_reads_a_saved_trajectory(tmp_path, traj):
+    saved = traj.save(tmp_path / "traj.npz")
+    path = anim.animate(saved, 0, tmp_path / "from_file.gif", every=20)
+    with Image.open(path) as gif:
+        assert gif.n_frames == 4
+
+
+def _have_ffmpeg() -> bool:
+    try:
+        anim._ffmpeg()
+    except anim.MissingFFmpegError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _have_ffmpeg(), reason="no ffmpeg and no imageio-ffmpeg")
+def test_mp4(tmp_path, traj):
+    path = anim.animate(traj, 0, tmp_path / "trial.mp4", every=4)
+    assert path.stat().st_size > 1000
+    assert path.read_bytes()[4:8] == b"ftyp"
+
+
+# --- HTML viewer -----------------------------------------------------------------------------------
+
+
+def _page_data(text: str) -> dict:
+    match = re.search(r'<script type="application/json" id="trajectory">(.*?)</script>', text, re.S)
+    assert match
+    return json.loads(match.group(1))
+
+
+def test_viewer_is_self_contained_and_holds_the_trajectory(tmp_path, traj):
+    path = write_viewer(traj, 1, tmp_path / "view.html", title="<b>trial</b>")
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>")
+    assert not re.search(r"https?://", text, re.I)
+    assert "<script src" not in text and "<link" not in text
+    assert "&lt;b&gt;trial&lt;/b&gt;" in text
+    data = _page_data(text)
+    assert data["frames"] == traj.poses.shape[0] and data["robots"] == 4
+    assert len(data["x"]) == data["frames"] * 4
+    np.testing.assert_allclose(np.array(data["items"]).reshape(-1, 2) / 1000, traj.items[1], atol=6e-4)
+    picked = np.array(data["picked"])
+    for t in data["times"]:
+        alive = (picked < 0) | (picked > t + 1e-9)
+        np.testing.assert_array_equal(alive, traj.items_alive_at(1, t))
+
+
+def test_viewer_downsamples(traj):
+    data = viewer_data(traj, 0, every=4)
+    assert data["frames"] == len(anim.frame_indices(traj.poses.shape[0], 4))
+    assert data["frame_dt"] == pytest.approx(4 * traj.dt * traj.record_every)
+    assert viewer_data(traj, 0, max_frames=7)["frames"] <= 7
+
+
+_HARNESS = r"""
+const fs = require("fs");
+const page = fs.readFileSync(process.argv[2], "utf8");
+const json = page.match(/<script type="application\/json" id="trajectory">([\s\S]*?)<\/script>/)[1];
+const code = page.match(/<script>\n([\s\S]*?)<\/script>/)[1];
+let draws = 0;
+const ctx = new Proxy({}, {
+  get(target, name) { return name in target ? target[name] : () => { draws++; }; },
+  set(target, name, value) { target[name] = value; return true; },
+});
+const elements = {};
+function element(id) {
+  return { id, width: 640, height: 640, value: "30", style: {}, textContent: id === "trajectory" ? json : "",
+           getContext: () => ctx, addEventListener() {}, appendChild() {} };
+}
+globalThis.document = {
+  getElementById: (id) => (elements[id] = elements[id] || element(id)),
+  createElement: (tag) => element(tag), createTextNode: (t) => ({ t }), addEventListener() {},
+};
+globalThis.requestAnimationFrame = () => 0;
+eval(code);
+const V = globalThis.llmforageViewer;
+const out = { alive: [], pheromones: [] };
+for (let i = 0; i < V.data.frames; i++) {
+  V.render(i);
+  out.alive.push(V.aliveItems(i).length);
+  out.pheromones.push(V.activePheromones(i).length);
+}
+out.info = elements.info.textContent;
+out.draws = draws;
+console.log(JSON.stringify(out));
+"""
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
+def test_viewer_script_replays_like_the_trajectory(tmp_path, traj):
+    path = write_viewer(traj, 0, tmp_path / "view.html", every=2)
+    harness = tmp_path / "harness.js"
+    harness.write_text(_HARNESS)
+    done = subprocess.run(["node", str(harness), str(path)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    frames = anim.frame_indices(traj.poses.shape[0], 2)
+    times = traj.frame_times[frames]
+    assert out["alive"] == [int(traj.items_alive_at(0, t).sum()) for t in times]
+    assert out["pheromones"] == [len(traj.pheromones_at(0, t)) for t in times]
+    assert f"deposited {int(traj.deposited[frames[-1], 0])}" in out["info"]
+    assert out["draws"] > 0
