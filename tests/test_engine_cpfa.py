@@ -371,11 +371,6 @@ def test_pheromone_capacity_keeps_the_newest():
             assert batch.pheromone_count[q] == int(np.sum(t - recent < life))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: Trajectory.pheromones_at (trajectory.py) rebuilds the list from every laying event and "
-    "ignores pheromones.capacity, so it reports pheromones the engine already dropped",
-)
 def test_trajectory_pheromones_respect_capacity():
     cfg = merge(
         paper_cell(6, 8.0, "powerlaw", duration=600.0),

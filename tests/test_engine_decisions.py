@@ -160,12 +160,6 @@ def test_starvation_requests_are_about_t_q_apart(starvation_run):
     assert np.all((gaps >= 30.0 - 1e-6) & (gaps <= 30.5 + 1e-6))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: with zero latency consecutive starvation requests come 30.5 s apart, not T_q = 30 s: the "
-    "request tick is spent WAITING so SEARCH_EL misses one tick, and the 0.5 s check then crosses "
-    "NEXT_STARVE one check late (kernels._logic SEARCHING branch / _motion SEARCH_EL)",
-)
 def test_starvation_requests_are_exactly_t_q_apart(starvation_run):
     gaps = np.array(_starvation_gaps(starvation_run[3]))
     np.testing.assert_allclose(gaps, 30.0, atol=1e-6)

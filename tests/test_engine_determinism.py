@@ -205,11 +205,6 @@ def test_trial_seeds_children_are_a_function_of_the_seed():
     assert np.array_equal(TrialSeeds.from_seed(5).robot_states(4), states[:4])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: TrialSeeds.robot_states calls SeedSequence.spawn, which is stateful: a second call on the "
-    "same TrialSeeds returns other robot streams (sim.py TrialSeeds.robot_states)",
-)
 def test_trial_seeds_robot_states_is_repeatable_on_one_object():
     seeds = TrialSeeds.from_seed(5)
     assert np.array_equal(seeds.robot_states(6), seeds.robot_states(6))

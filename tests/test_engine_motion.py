@@ -232,14 +232,6 @@ def test_no_overlap_in_every_frame(run):
         assert d.min() >= 2 * preset.radius - F32_EPS, (b, d.min())
 
 
-WALL_BUG = (
-    "BUG: kernels._motion clamps the next position to the walls before the contact slide "
-    "(nx -= push * ux), so a robot sliding along a neighbour near a wall is pushed through it "
-    "(seed 113, 10 robots in 6 m: x = 2.907 > wall 2.895); clamp again after the slide"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=WALL_BUG)
 def test_turtlebots_stay_inside_the_walls_in_every_frame():
     configs, seeds = _batch("turtlebot3", 300.0)
     sim = Simulation(configs, seeds, record_every=1)

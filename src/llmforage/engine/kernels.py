@@ -312,6 +312,9 @@ def _request(fs, ints, rng, ti, b, r, event, t, ev, ev_n, log):
 @njit(inline="always", cache=True)
 def _logic(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, b, r, t, check, ev, ev_n, log):
     state = ints[b, r, STATE]
+    if state == SEARCHING:
+        # Unsuccessful search time: every tick that starts in SEARCHING (waits for an answer do not count).
+        fs[b, r, SEARCH_EL] += pr[DT]
     if state == WAITING:
         if ints[b, r, REQ] == REQ_NONE and t >= fs[b, r, WAIT_UNTIL] - 1e-9:
             execute_action(fs, ints, rng, tp, tf, ti, pher, pr, b, r, t, ev, ev_n, log)
@@ -465,6 +468,9 @@ def _motion(fs, ints, ti, tf, pr, b):
                         if push > 0.0:
                             nx -= push * ux
                             ny -= push * uy
+            # the slide may have carried the robot back past a wall
+            nx = min(max(nx, -wall), wall)
+            ny = min(max(ny, -wall), wall)
             for j in range(nr):
                 if j == i:
                     continue
@@ -485,8 +491,6 @@ def _motion(fs, ints, ti, tf, pr, b):
         fs[b, i, X] = nx
         fs[b, i, Y] = ny
         fs[b, i, TH] = nth
-        if state == SEARCHING:
-            fs[b, i, SEARCH_EL] += dt
 
 
 @njit(inline="always", cache=True)
@@ -555,40 +559,58 @@ def _record(fr_pose, fr_int, fr_trial, fs, ints, ti, b, f):
         fr_trial[f, b, 1] = ti[b, LEFT]
 
 
+@njit(cache=True)
+def _advance_trial(
+    fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr,
+    tick, stop_tick, stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
+):  # fmt: skip
+    check_every = int(pr[CHECK_EVERY])
+    dt = pr[DT]
+    while tick[b] < stop_tick[b]:
+        i = tick[b]
+        t = i * dt
+        if record_every > 0 and i % record_every == 0:
+            _record(fr_pose, fr_int, fr_trial, fs, ints, ti, b, i // record_every)
+        check = i % check_every == 0
+        before = ti[b, N_REQ]
+        for r in range(ti[b, N_ROBOTS]):
+            _logic(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, b, r, t, check,
+                   ev, ev_n, log)  # fmt: skip
+        _motion(fs, ints, ti, tf, pr, b)
+        _arrivals(fs, ints, rng, tp, tf, ti, pher, pr, b, t + dt, ev, ev_n, log)
+        tick[b] = i + 1
+        if record_every > 0 and tick[b] % record_every == 0 and tick[b] == stop_tick[b]:
+            _record(fr_pose, fr_int, fr_trial, fs, ints, ti, b, tick[b] // record_every)
+        if stop_on_request and ti[b, N_REQ] > before:
+            break
+        if log and ev_n[b] >= ev.shape[1] - 8 * ti[b, N_ROBOTS]:
+            break
+
+
 @njit(parallel=True, cache=True)
-def advance(
+def advance_parallel(
     fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr,
     tick, stop_tick, stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
 ):  # fmt: skip
     """Run every trial b from tick[b] until stop_tick[b], or until the end of the first tick in which one
-    of its robots made a decision request (when stop_on_request).  Returns the number of new requests."""
-    nb = fs.shape[0]
-    check_every = int(pr[CHECK_EVERY])
-    dt = pr[DT]
-    for b in prange(nb):
-        while tick[b] < stop_tick[b]:
-            i = tick[b]
-            t = i * dt
-            if record_every > 0 and i % record_every == 0:
-                _record(fr_pose, fr_int, fr_trial, fs, ints, ti, b, i // record_every)
-            check = i % check_every == 0
-            before = ti[b, N_REQ]
-            for r in range(ti[b, N_ROBOTS]):
-                _logic(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, b, r, t, check,
-                       ev, ev_n, log)  # fmt: skip
-            _motion(fs, ints, ti, tf, pr, b)
-            _arrivals(fs, ints, rng, tp, tf, ti, pher, pr, b, t + dt, ev, ev_n, log)
-            tick[b] = i + 1
-            if record_every > 0 and tick[b] % record_every == 0 and tick[b] == stop_tick[b]:
-                _record(fr_pose, fr_int, fr_trial, fs, ints, ti, b, tick[b] // record_every)
-            if stop_on_request and ti[b, N_REQ] > before:
-                break
-            if log and ev_n[b] >= ev.shape[1] - 8 * ti[b, N_ROBOTS]:
-                break
-    total = 0
-    for b in range(nb):
-        total += ti[b, N_REQ]
-    return total
+    of its robots made a decision request (when stop_on_request); trials in parallel."""
+    for b in prange(fs.shape[0]):
+        _advance_trial(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, tick,
+                       stop_tick, stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
+                       b)  # fmt: skip
+
+
+@njit(cache=True)
+def advance_serial(
+    fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr,
+    tick, stop_tick, stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
+):  # fmt: skip
+    """As advance_parallel, one trial after another: for small batches, where waking a thread pool on
+    every call costs more than it saves."""
+    for b in range(fs.shape[0]):
+        _advance_trial(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, tick,
+                       stop_tick, stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
+                       b)  # fmt: skip
 
 
 @njit(cache=True)

@@ -26,6 +26,10 @@ from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.trajectory import Trajectory
 from llmforage.world.layout import Arena, LayoutError, place_resources, start_poses
 
+#: Batches at least this large step their trials in parallel (numba prange); smaller ones run serially,
+#: since a parallel call costs a thread-pool wake-up that a small batch does not repay.
+PARALLEL_MIN_TRIALS = 8
+
 _ALLOWED_TABLE = np.zeros((len(Event), len(Action)), dtype=bool)
 for _event, _actions in ALLOWED.items():
     for _action in _actions:
@@ -49,7 +53,13 @@ class TrialSeeds:
         return cls(seed=int(seed), layout=layout, robots=robots, llm=llm)
 
     def robot_states(self, n: int) -> np.ndarray:
-        return np.array([c.generate_state(1, np.uint64)[0] for c in self.robots.spawn(n)], dtype=np.uint64)
+        # Children built from explicit spawn keys, not robots.spawn(), which advances a counter and would
+        # hand out different streams on a second call.
+        children = (
+            np.random.SeedSequence(self.robots.entropy, spawn_key=(*self.robots.spawn_key, i))
+            for i in range(n)
+        )
+        return np.array([c.generate_state(1, np.uint64)[0] for c in children], dtype=np.uint64)
 
 
 @dataclass
@@ -240,7 +250,8 @@ class Simulation:
             )
             stop = np.broadcast_to(stop, (self.n_trials,)).copy()
         while True:
-            K.advance(
+            kernel = K.advance_parallel if self.n_trials >= PARALLEL_MIN_TRIALS else K.advance_serial
+            kernel(
                 self.fs, self.ints, self.rng, self.tp, self.tf, self.ti, self.items, self.ialive,
                 self.cstart, self.citems, self.pher, self.pr, self.tick, stop, True,
                 self.fr_pose, self.fr_int, self.fr_trial, self.record_every, self.ev, self.ev_n,
@@ -386,6 +397,7 @@ class Simulation:
             pheromone_threshold=float(self.pr[K.PHER_THRESH]),
             seeds=np.array([s.seed for s in self.trial_seeds], dtype=np.int64),
             configs=[c.model_dump_json() for c in self.configs],
+            pheromone_capacity=int(self.pher.shape[1]),
         )
 
 

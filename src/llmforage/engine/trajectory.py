@@ -39,6 +39,7 @@ class Trajectory:
     pheromone_threshold: float
     seeds: np.ndarray
     configs: list[str]  # SimConfig JSON per trial
+    pheromone_capacity: int = 256
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -66,7 +67,9 @@ class Trajectory:
     def pheromones_at(self, trial: int, t: float) -> np.ndarray:
         """(P, 3) active pheromones at time t: x, y, weight."""
         laid = self.events_of(trial, "pheromone")
-        laid = laid[laid[:, 0] <= t + 1e-9]
+        # The engine keeps at most `capacity` pheromones, replacing the oldest (= weakest) one when full,
+        # so the list at time t is among the last `capacity` laid.
+        laid = laid[laid[:, 0] <= t + 1e-9][-self.pheromone_capacity :]
         w = np.exp(-self.lambda_d[trial] * (t - laid[:, 0]))
         keep = w > self.pheromone_threshold
         return np.stack([laid[keep, 3], laid[keep, 4], w[keep]], axis=1) if keep.any() else np.zeros((0, 3))
@@ -96,6 +99,7 @@ class Trajectory:
             "nest_radius": self.nest_radius,
             "robot_radius": self.robot_radius,
             "pheromone_threshold": self.pheromone_threshold,
+            "pheromone_capacity": self.pheromone_capacity,
             "configs": self.configs,
             "log_kinds": list(LOG_KINDS),
         }
@@ -130,4 +134,5 @@ class Trajectory:
                 pheromone_threshold=meta["pheromone_threshold"],
                 seeds=data["seeds"],
                 configs=meta["configs"],
+                pheromone_capacity=int(meta.get("pheromone_capacity", 256)),
             )
