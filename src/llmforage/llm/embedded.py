@@ -231,7 +231,10 @@ class EmbeddedBackend(Backend):
         self.prices = (0.0, 0.0)
         # The model is CPU bound: more concurrent calls than instances only queue, and instances split cores.
         self.default_concurrency = int(instances)
-        threads = n_threads or max(1, (os.cpu_count() or 1) // instances)
+        # llama.cpp threads spin at barriers: more threads than free cores (instances x threads, or other
+        # busy processes) slows a call several-fold, and a 135M model gains little beyond 4 threads.
+        threads = n_threads or max(1, min(4, (os.cpu_count() or 1) // instances))
+        self.n_threads = threads
         self._pool: queue.Queue[_ModelInstance] = queue.Queue()
         self._instances = [_ModelInstance(self.path, n_ctx, threads, verbose) for _ in range(instances)]
         for instance in self._instances:
@@ -242,7 +245,13 @@ class EmbeddedBackend(Backend):
         return EmbeddedClient(robot_id, self)
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "mode": self.mode, "path": str(self.path), "pick": self.pick}
+        return {
+            **super().describe(),
+            "mode": self.mode,
+            "path": str(self.path),
+            "pick": self.pick,
+            "n_threads": self.n_threads,
+        }
 
     def close(self, wait_s: float = 120.0) -> None:
         """Free the model instances, each once it is back in the pool: a call that outlived its budget may
