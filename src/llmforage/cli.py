@@ -118,7 +118,7 @@ def build_config(
     cfg = merge(base, **overrides)
     if params is not None:
         cfg = cfg.model_copy(update={"params": load_params(params)})
-    elif default_params and not explicit_params and DEFAULT_PARAMS.exists():
+    elif default_params and not explicit_params and cfg.robot == "turtlebot3" and DEFAULT_PARAMS.exists():
         cfg = cfg.model_copy(update={"params": load_params(DEFAULT_PARAMS)})
     return cfg
 
@@ -365,6 +365,9 @@ def tune(
     mutation_prob: Annotated[float | None, typer.Option(help="per-gene mutation probability")] = None,
     swap_prob: Annotated[float | None, typer.Option(help="uniform-crossover swap probability")] = None,
     tournament_size: Annotated[int | None, typer.Option(help="tournament size")] = None,
+    warm_start: Annotated[
+        bool, typer.Option(help="seed the initial population with the CPFAExample reference set")
+    ] = False,
     config: ConfigOpt = None,
     robot: RobotOpt = None,
     robots: RobotsOpt = None,
@@ -400,6 +403,7 @@ def tune(
                 "mutation_prob": mutation_prob,
                 "swap_prob": swap_prob,
                 "tournament_size": tournament_size,
+                "warm_start": warm_start or None,
             }.items()
             if v is not None
         }

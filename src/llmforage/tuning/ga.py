@@ -126,6 +126,7 @@ def make_algorithm(settings: GASettings) -> ElitistGA:
         swap_prob=settings.swap_prob,
         mutation_sigma=settings.mutation_sigma,
         mutation_prob=settings.mutation_prob,
+        first_genomes=CPFAParams().as_array() if settings.warm_start else None,
     )
     # we count generations ourselves; pymoo's default single-objective termination could stop early
     algorithm.setup(CPFAProblem(), termination=NoTermination())

@@ -48,6 +48,13 @@ class CPFAProblem(Problem):
 
 
 class CPFAInitialSampling(Sampling):
+    """The spec's initial draws; ``first`` genomes (a warm start) replace the first rows after drawing, so
+    the random stream, and so the other genomes, are the same with or without them."""
+
+    def __init__(self, first: np.ndarray | None = None) -> None:
+        super().__init__()
+        self.first = None if first is None else np.atleast_2d(np.asarray(first, dtype=np.float64))
+
     def _do(self, problem, n_samples, *args, random_state=None, **kwargs):
         X = np.empty((n_samples, len(PARAM_NAMES)), dtype=np.float64)
         for j, name in enumerate(PARAM_NAMES):
@@ -56,6 +63,9 @@ class CPFAInitialSampling(Sampling):
                 X[:, j] = random_state.uniform(LOWER[j], UPPER[j], size=n_samples)
             else:
                 X[:, j] = random_state.exponential(1.0 / rate, size=n_samples)
+        if self.first is not None:
+            k = min(len(self.first), n_samples)
+            X[:k] = self.first[:k]
         return np.clip(X, LOWER, UPPER)
 
 
@@ -128,10 +138,11 @@ class ElitistGA(GA):
         swap_prob: float,
         mutation_sigma: float,
         mutation_prob: float,
+        first_genomes: np.ndarray | None = None,
     ) -> None:
         super().__init__(
             pop_size=pop_size,
-            sampling=CPFAInitialSampling(),
+            sampling=CPFAInitialSampling(first_genomes),
             selection=TournamentSelection(func_comp=tournament_winner, pressure=tournament_size),
             crossover=GeneSwapCrossover(swap_prob=swap_prob, prob=crossover_prob),
             mutation=ReflectedGaussianMutation(sigma=mutation_sigma, prob_var=mutation_prob),

@@ -31,6 +31,11 @@ class GASettings(BaseModel):
     elites: int = Field(
         1, ge=0, le=100_000, description="best genomes copied unchanged into the next generation"
     )
+    warm_start: bool = Field(
+        False,
+        description="put the CPFAExample reference set into the initial population (the others drawn as "
+        "the spec says); off in the paper's GA",
+    )
 
     @model_validator(mode="after")
     def _fits_population(self) -> GASettings:
