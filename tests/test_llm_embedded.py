@@ -153,3 +153,17 @@ def test_probe_uses_the_embedded_models_probabilities(logits_backend):
     for factor in report["factors"].values():
         assert sum(factor["p_low"].values()) == pytest.approx(1.0)
         assert 0.0 <= factor["tv"] <= 1.0
+
+
+def test_logits_mode_can_add_a_generated_rationale():
+    backend = EmbeddedBackend(mode="logits", rationale_tokens=12, pick="argmax")
+    try:
+        ((robot_id, request),) = requests_for([ONE_OF_EACH[2]])
+        reply = backend(robot_id).complete(request)
+        action_tokens = len(backend._instances[0].candidate_tokens(reply.action))
+    finally:
+        backend.close()
+    action, rationale = parse_answer(reply.text, request.allowed)
+    assert action.name == reply.action == max(reply.action_probs, key=reply.action_probs.get)
+    assert not rationale.startswith("logits mode")  # generated, not the placeholder
+    assert action_tokens < reply.tokens_out <= action_tokens + 12

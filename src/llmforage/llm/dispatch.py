@@ -163,6 +163,8 @@ class Dispatcher:
             return client.complete(replace(request, timeout=budget))
 
         future = loop.run_in_executor(self._pool(), work)
+        # A call that outlives its budget still finishes on its thread; its late error is nobody's to raise.
+        future.add_done_callback(lambda done: done.cancelled() or done.exception())
         await started.wait()
         # The thread cannot be cancelled; the client honours request.timeout itself, this bounds the wait.
         return await asyncio.wait_for(asyncio.shield(future), timeout=budget)
