@@ -249,6 +249,17 @@ def _search_step(fs, ints, rng, tp, tf, pr, b, r):
     fs[b, r, TY] = min(max(ny, -f), f)
 
 
+@njit(inline="always", cache=True)
+def _give_up(fs, ints, b, r, t, by_decision, ev, ev_n, log):
+    # Back to the nest empty-handed; giving up clears the fidelity flag (l_f itself is kept, spec CHOICE).
+    ints[b, r, STATE] = RETURNING
+    ints[b, r, FIDELITY] = 0
+    fs[b, r, TX] = 0.0
+    fs[b, r, TY] = 0.0
+    if log:
+        _log(ev, ev_n, b, t, r, LOG_GIVE_UP, by_decision, 0.0, 0.0)
+
+
 @njit(cache=True)
 def execute_action(fs, ints, rng, tp, tf, ti, pher, pr, b, r, t, ev, ev_n, log):
     """Carry out robot (b, r)'s pending action at time t (spec/llm-foraging.md; infeasible -> uninformed)."""
@@ -263,12 +274,7 @@ def execute_action(fs, ints, rng, tp, tf, ti, pher, pr, b, r, t, ev, ev_n, log):
         fs[b, r, TY] = fs[b, r, Y]
         return
     if a == A_RETURN:
-        ints[b, r, STATE] = RETURNING
-        ints[b, r, FIDELITY] = 0
-        fs[b, r, TX] = 0.0
-        fs[b, r, TY] = 0.0
-        if log:
-            _log(ev, ev_n, b, t, r, LOG_GIVE_UP, 1.0, 0.0, 0.0)
+        _give_up(fs, ints, b, r, t, 1.0, ev, ev_n, log)
         return
     ints[b, r, STATE] = DEPARTING
     ints[b, r, STARVE_N] = 0
@@ -358,12 +364,7 @@ def _logic(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, b
                 _request(fs, ints, rng, ti, b, r, EV_STARVATION, t, ev, ev_n, log)
                 return
         elif _uniform(rng, b, r) < tp[b, P_R]:
-            ints[b, r, STATE] = RETURNING
-            ints[b, r, FIDELITY] = 0
-            fs[b, r, TX] = 0.0
-            fs[b, r, TY] = 0.0
-            if log:
-                _log(ev, ev_n, b, t, r, LOG_GIVE_UP, 0.0, 0.0, 0.0)
+            _give_up(fs, ints, b, r, t, 0.0, ev, ev_n, log)
             return
         _search_step(fs, ints, rng, tp, tf, pr, b, r)
 
