@@ -269,18 +269,14 @@ def run(
         if record is not None and record_every < 1:
             raise UsageError(f"--record-every = {record_every}; allowed [1, 1000000]")
         cfg = build_config(config, robot, robots, arena, resources, distribution, duration, tick, params)
-        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay)
         base_seed = draw_seed() if seed is None else seed
         if base_seed < 0:
             raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
-        # Build the layouts first so a layout that cannot fit fails before any work or output.
-        from llmforage.world.layout import Arena, place_resources, start_poses
+        # One trial's layout first (milliseconds): a layout that cannot fit fails before a model is loaded.
+        from llmforage.engine.sim import Simulation
 
-        arena_obj = Arena.from_config(cfg)
-        start_poses(cfg.preset, cfg.trial.robots, arena_obj)
-        import numpy as np
-
-        place_resources(cfg, np.random.default_rng(0), arena_obj)
+        Simulation(cfg, [base_seed])
+        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay)
         with progress_bar(f"{pol.name} × {trials} trials") as bar:
             task = bar.add_task(f"{pol.name} × {trials} trials", total=1.0)
             result = run_trials(
@@ -334,12 +330,6 @@ def layout(
             )
             for d in DISTRIBUTIONS
         }
-        import numpy as np
-
-        from llmforage.world.layout import Arena, place_resources
-
-        for cfg in cfgs.values():
-            place_resources(cfg, np.random.default_rng(0), Arena.from_config(cfg))
         path = plot_layouts(cfgs, seed, out_path)
         out.print(f"layout: {path}")
 
