@@ -12,33 +12,24 @@ must answer it the CPFA way (an LLM fallback), it returns with the vanilla give-
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from llmforage.engine.codes import Action, Event
+from llmforage.engine.kernels import poisson_cdf as kernel_poisson_cdf
 from llmforage.engine.requests import Actions, DecisionBatch
 
 
 def poisson_cdf(k: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """CDF_Pois(k; lam) = e^-lam * sum_{i=0..floor(k)} lam^i / i!, elementwise; k < 0 gives 0."""
-    k = np.floor(np.asarray(k, dtype=np.float64))
+    """CDF_Pois(k; lam) = e^-lam * sum_{i=0..floor(k)} lam^i / i!, elementwise; k < 0 gives 0.
+
+    The engine's own kernel (the one pheromone laying uses) applied per element, so both rules share one
+    definition."""
+    k = np.asarray(k, dtype=np.float64)
     lam = np.broadcast_to(np.asarray(lam, dtype=np.float64), k.shape)
     out = np.zeros(k.shape, dtype=np.float64)
     for idx in np.ndindex(k.shape):
-        out[idx] = _poisson_cdf_scalar(int(k[idx]), float(lam[idx]))
+        out[idx] = kernel_poisson_cdf(float(np.floor(k[idx])), float(lam[idx]))
     return out
-
-
-def _poisson_cdf_scalar(k: int, lam: float) -> float:
-    if k < 0:
-        return 0.0
-    term = math.exp(-lam)
-    total = term
-    for i in range(1, k + 1):
-        term *= lam / i
-        total += term
-    return min(total, 1.0)
 
 
 def cascade_actions(batch: DecisionBatch) -> Actions:

@@ -28,15 +28,15 @@ U0, U1, U2, REQ_T = 12, 13, 14, 15
 NF = 16
 # --- int fields of ints[b, r, :] --------------------------------------------------------------------
 STATE, CARRY, INFORMED, FIDELITY, HAS_SITE, DENSITY, STEPS, PEND_ACT, PEND_PHER, PEND_EVENT = range(10)
-REQ, STARVE_N, DEPOSITS, ACTIVE, STUCK = 10, 11, 12, 13, 14
-NI = 15
+REQ, STARVE_N, DEPOSITS, STUCK = 10, 11, 12, 13
+NI = 14
 # REQ values: a request that is new (not yet handed out), handed out and awaiting its answer.
 REQ_NONE, REQ_NEW, REQ_OUT = 0, 1, 2
 # --- per-trial floats tf[b, :] and ints ti[b, :] ----------------------------------------------------
 FORAGE, WALL, GRID_ORIGIN, CELL = range(4)
 NTF = 4
-N_ITEMS, N_ROBOTS, DEPOSITED, LEFT, PHER_DROPPED, INFEASIBLE, NCX, N_REQ, LAID, PICKED = range(10)
-NTI = 10
+N_ITEMS, N_ROBOTS, DEPOSITED, LEFT, PHER_DROPPED, INFEASIBLE, NCX, N_REQ, LAID = range(9)
+NTI = 9
 # --- params tp[b, :] (PARAM_NAMES order) ------------------------------------------------------------
 P_S, P_R, RHO_U, LAMBDA_I, LAMBDA_SF, LAMBDA_LP, LAMBDA_D = range(7)
 # --- preset / run scalars pr[:] ---------------------------------------------------------------------
@@ -342,7 +342,6 @@ def _logic(fs, ints, rng, tp, tf, ti, items, ialive, cstart, citems, pher, pr, b
         if item >= 0:
             ialive[b, item] = 0
             ti[b, LEFT] -= 1
-            ti[b, PICKED] += 1
             near, _best = _count_near(items, ialive, cstart, citems, tf, ti, b, x, y, pr[DENS_R], -1)
             ints[b, r, DENSITY] = 1 + near
             ints[b, r, CARRY] = 1

@@ -119,7 +119,6 @@ class Simulation:
         self.dt = float(first.trial.tick)
         self.check_every = int(round(0.5 / self.dt))
         self.n_ticks = int(round(first.trial.duration / self.dt))
-        self.duration = first.trial.duration
         self.record_every = int(record_every)
         self.log_events = bool(record_every > 0 if log_events is None else log_events)
         self._build()
@@ -185,7 +184,6 @@ class Simulation:
             self.fs[b, :r, K.PICKUP_T] = -1.0
             self.fs[b, :r, K.SITE_X] = np.nan
             self.fs[b, :r, K.SITE_Y] = np.nan
-            self.ints[b, :r, K.ACTIVE] = 1
             self.ints[b, :r, K.PEND_ACT] = -1
             self.ints[b, :r, K.STATE] = K.DEPARTING
             self.rng[b, :r] = seeds.robot_states(r)
@@ -220,7 +218,6 @@ class Simulation:
         self.fr_trial = np.zeros((shape[0], shape[1], 2), dtype=np.int32)
         self.ev = np.zeros((nb, 4096 if self.log_events else 1, K.LOG_FIELDS))
         self.ev_n = np.zeros(nb, dtype=np.int64)
-        self._outstanding = 0
         # Every robot starts DEPARTING, uninformed, towards a random search location.
         for b, cfg in enumerate(cfgs):
             for r in range(cfg.trial.robots):
@@ -271,7 +268,6 @@ class Simulation:
     def _gather(self) -> DecisionBatch:
         b, r = np.nonzero(self.ints[:, :, K.REQ] == K.REQ_NEW)
         self.ints[b, r, K.REQ] = K.REQ_OUT
-        self._outstanding += len(b)
         fs = self.fs[b, r]
         ints = self.ints[b, r]
         t = fs[:, K.REQ_T]
@@ -334,7 +330,6 @@ class Simulation:
             raise ValueError("latency must be finite")
         release = batch.time + latency
         now = self.tick[batch.trial] * self.dt
-        self._outstanding -= len(batch)
         K.apply_actions(
             self.fs, self.ints, self.rng, self.tp, self.tf, self.ti, self.pher, self.pr,
             batch.trial, batch.robot, act.astype(np.int64), actions.pheromone.astype(np.int64),
