@@ -305,8 +305,9 @@ def test_param_defaults_are_the_cpfa_example_and_bounds_the_ga_table():
 
 PRESET_SPEC = {
     # name: (linear m/s, angular rad/s, radius, pickup radius, nest radius, motion, walls, start)
-    "turtlebot3": (0.3, 1.0, 0.105, 0.3, 0.5, "continuous", True, "ring"),
-    "footbot": (0.16, 1.1, 0.085, 0.13, 0.25, "turn_then_go", False, "grid"),
+    "turtlebot3": (0.3, 1.0, 0.105, 0.3, 0.5, "continuous", True, "grid"),
+    # the foot-bot: 16 cm/s wheels, +-8 cm/s on a 0.14 m axis when turning (8/7 rad/s)
+    "footbot": (0.16, 0.16 / 0.14, 0.085, 0.13, 0.25, "turn_then_go", False, "grid"),
 }
 
 

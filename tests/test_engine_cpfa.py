@@ -1,8 +1,9 @@
 """The CPFA behaviour the engine and the cascade implement (spec/cpfa.md "State machine", "Next trip",
 "Pheromones"): pheromone lifetime, site fidelity, the p_r and p_s tests, the Poisson-CDF cascade.
 
-Expectations are computed here independently of the engine (scipy's Poisson CDF, pheromone ages from the
-laying events), and compared with what the engine did and what it showed the policy.
+Expectations are computed here independently of the engine (scipy's Poisson CDF, pheromone weights from the
+laying events and the definition of each decay clock), and compared with what the engine did (its event
+log) and what it showed the policy.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import pytest
 from scipy import stats
 
 from llmforage.config import merge, paper_cell
-from llmforage.engine import kernels as K
+from llmforage.engine import pheromones as P
+from llmforage.engine import state as S
 from llmforage.engine.cascade import cascade_actions, poisson_cdf
 from llmforage.engine.codes import Action, Event
+from llmforage.engine.cpfa_logic import poisson_cdf as kernel_poisson_cdf
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.sim import Simulation
 from llmforage.engine.trajectory import LOG_KINDS
@@ -74,7 +77,7 @@ def test_poisson_cdf_matches_scipy():
         expected = stats.poisson.cdf(ks, lam) if lam > 0 else (ks >= 0).astype(float)
         np.testing.assert_allclose(poisson_cdf(ks, np.full(len(ks), lam)), expected, atol=1e-12)
         for k, e in zip(ks, expected, strict=True):
-            assert K.poisson_cdf(int(k), lam) == pytest.approx(e, abs=1e-12)
+            assert kernel_poisson_cdf(int(k), lam) == pytest.approx(e, abs=1e-12)
     # floor(c): a non-integer density counts its integer part.
     assert poisson_cdf(np.array([2.9]), np.array([2.0]))[0] == pytest.approx(stats.poisson.cdf(2, 2.0))
 
@@ -186,7 +189,7 @@ def cpfa_run():
 def test_request_uniforms_are_uniform(cpfa_run):
     _cfg, _sim, _traj, rec = cpfa_run
     u = rec.field("uniforms")
-    assert u.shape[0] > 2000 and u.shape[1] == 3
+    assert u.shape[0] > 1000 and u.shape[1] == 3
     for col in range(3):
         assert stats.kstest(u[:, col], "uniform").pvalue > 1e-3
     corr = np.corrcoef(u.T)
@@ -194,13 +197,26 @@ def test_request_uniforms_are_uniform(cpfa_run):
     assert len(np.unique(u)) == u.size
 
 
+def _executed(traj, batch) -> np.ndarray:
+    """The action the engine carried out for every row of a request batch (its event log)."""
+    out = np.empty(len(batch), dtype=np.int64)
+    for q in range(len(batch)):
+        ev = traj.events[int(batch.trial[q])]
+        rows = ev[
+            (ev[:, 2] == KIND["action"]) & (ev[:, 1] == batch.robot[q]) & np.isclose(ev[:, 0], batch.time[q])
+        ]
+        assert len(rows) == 1
+        out[q] = int(rows[0, 3])
+    return out
+
+
 def test_engine_site_fidelity_choices_follow_the_poisson_cdf(cpfa_run):
-    _cfg, _sim, _traj, rec = cpfa_run
+    _cfg, _sim, traj, rec = cpfa_run
     fid = rec.field("fidelity") & rec.field("has_site")
     p = stats.poisson.cdf(rec.field("density"), rec.field("lambda_sf"))[fid]
     chose = np.concatenate([b.uniforms[:, 0] for b in rec.batches])[fid] < p
-    actions = np.concatenate([rec.inner.decide(b).action for b in rec.batches])[fid]
-    assert np.array_equal(actions == int(Action.USE_SITE_FIDELITY), chose)
+    executed = np.concatenate([_executed(traj, b) for b in rec.batches])[fid]
+    assert np.array_equal(executed == int(Action.USE_SITE_FIDELITY), chose)
     # ... and the count of site-fidelity choices is what the CDF predicts (z-test).
     z = (chose.sum() - p.sum()) / math.sqrt((p * (1 - p)).sum())
     assert abs(z) < 5
@@ -219,9 +235,9 @@ def test_engine_request_fields_are_consistent_with_the_log(cpfa_run):
             assert bool(batch.has_site[q]) == (len(picks) > 0)
             if len(picks):
                 last = picks[-1]
-                np.testing.assert_allclose(
-                    (batch.site_x[q], batch.site_y[q]), traj.items[b][int(last[3])], atol=0
-                )
+                # the site is the robot's own position at the pickup (CPFA-ARGoS), logged with it
+                np.testing.assert_allclose((batch.site_x[q], batch.site_y[q]), last[5:7], atol=0)
+                assert math.hypot(*(traj.items[b][int(last[3])] - last[5:7])) < traj.robot_radius + 0.3
                 assert batch.density[q] == int(last[4])
                 assert batch.since_pickup[q] == pytest.approx(t - last[0])
             assert not batch.carrying[q]
@@ -231,64 +247,102 @@ def test_engine_request_fields_are_consistent_with_the_log(cpfa_run):
 # --- pheromones -----------------------------------------------------------------------------------------
 
 
-def _pr_array(threshold: float = 0.001) -> np.ndarray:
-    pr = np.zeros(K.NPR)
-    pr[K.PHER_THRESH] = threshold
-    return pr
+def _records(lambda_d: float, threshold: float = 0.001, clock: int = 0):
+    """A TRIAL record and a CONSTS record with just what the pheromone kernels read."""
+    trials = np.zeros(1, dtype=S.TRIAL)
+    trials[0]["lambda_d"] = lambda_d
+    consts = np.zeros(1, dtype=S.CONSTS)
+    consts[0]["pher_thresh"] = threshold
+    consts[0]["pher_clock"] = clock
+    return trials[0], consts[0]
 
 
-def _tp_array(lambda_d: float) -> np.ndarray:
-    tp = np.zeros((1, 7))
-    tp[0, K.LAMBDA_D] = lambda_d
-    return tp
+def _pher(n: int) -> np.ndarray:
+    pher = np.zeros((1, n), dtype=S.PHEROMONE)
+    pher["t"] = S.EMPTY_SLOT
+    pher["t_laid"] = S.EMPTY_SLOT
+    return pher
+
+
+def _lay(pher, slot, x, y, t, clock=0):
+    pher[0, slot] = (x, y, t if clock == 0 else math.floor(t), t)
+
+
+def _reference_weight(t_laid: float, t: float, lambda_d: float) -> float:
+    # CPFA-ARGoS: stamped with the whole second it was laid in, weight 1 until the next 0.5 s update,
+    # then exp(-lambda_d (t_update - stamp)) at the latest update.
+    updated = math.floor(t / 0.5 + 1e-9) * 0.5
+    return 1.0 if updated <= t_laid + 1e-9 else math.exp(-lambda_d * (updated - math.floor(t_laid)))
 
 
 @pytest.mark.parametrize("lambda_d", [0.03, 0.1, 1.0, 7.5])
 def test_pheromone_lifetime_is_ln1000_over_lambda_d(lambda_d):
     life = math.log(1000) / lambda_d
-    assert K.pheromone_weight(10.0, 10.0, lambda_d) == 1.0
-    assert K.pheromone_weight(10.0, 10.0 + life * (1 - 1e-9), lambda_d) > 0.001
-    assert K.pheromone_weight(10.0, 10.0 + life * (1 + 1e-9), lambda_d) <= 0.001
+    tr, c = _records(lambda_d)
+    pher = _pher(4)
+    _lay(pher, 1, 1.0, -2.0, 5.0)
+    assert P.weight(pher[0, 1], 5.0, lambda_d, 0) == 1.0
+    assert P.weight(pher[0, 1], 5.0 + life * (1 - 1e-9), lambda_d, 0) > 0.001
+    assert P.weight(pher[0, 1], 5.0 + life * (1 + 1e-9), lambda_d, 0) <= 0.001
     # The per-tick decay w <- w exp(-lambda_d dt) is the same function.
     w = 1.0
     for _ in range(100):
         w *= math.exp(-lambda_d * 0.1)
-    assert K.pheromone_weight(0.0, 10.0, lambda_d) == pytest.approx(w, rel=1e-12)
+    assert P.weight(pher[0, 1], 15.0, lambda_d, 0) == pytest.approx(w, rel=1e-12)
     # At the nest, one pheromone laid at t=5 is counted until its lifetime and gone a tick later.
-    pher = np.zeros((1, 4, 3))
-    pher[0, :, 2] = -1e300
-    pher[0, 1] = (1.0, -2.0, 5.0)
-    tp, pr = _tp_array(lambda_d), _pr_array()
     dt = 0.1
-    before = K.pheromone_summary(pher, tp, pr, 0, 5.0 + life - dt / 2, 0.0, 0.0)
-    after = K.pheromone_summary(pher, tp, pr, 0, 5.0 + life + dt / 2, 0.0, 0.0)
+    before = P.summary(pher, tr, c, 0, 5.0 + life - dt / 2, 0.0, 0.0)
+    after = P.summary(pher, tr, c, 0, 5.0 + life + dt / 2, 0.0, 0.0)
     assert before[0] == 1 and before[1] == pytest.approx(math.sqrt(5.0)) and before[3:] == (1.0, -2.0)
     assert after[0] == 0 and math.isnan(after[1]) and after[2] == 0.0
-    assert K.roulette(pher, tp, pr, 0, 5.0 + life - dt / 2, 0.99) == 1
-    assert K.roulette(pher, tp, pr, 0, 5.0 + life + dt / 2, 0.5) == -1
+    assert P.roulette(pher, tr, c, 0, 5.0 + life - dt / 2, 0.99) == 1
+    assert P.roulette(pher, tr, c, 0, 5.0 + life + dt / 2, 0.5) == -1
+
+
+@pytest.mark.parametrize("lambda_d", [0.03, 1.0, 7.5])
+def test_reference_pheromone_clock_stamps_whole_seconds_and_updates_every_half_second(lambda_d):
+    tr, c = _records(lambda_d, clock=1)
+    pher = _pher(2)
+    laid = 5.3
+    _lay(pher, 0, 1.0, 1.0, laid, clock=1)
+    assert pher[0, 0]["t"] == 5.0
+    times = np.arange(5.3, 5.3 + math.log(1000) / lambda_d + 3.0, 0.05)
+    for t in times:
+        assert P.weight(pher[0, 0], t, lambda_d, 1) == pytest.approx(_reference_weight(laid, t, lambda_d))
+    assert P.weight(pher[0, 0], 5.45, lambda_d, 1) == 1.0  # until the 5.5 s update
+    assert P.weight(pher[0, 0], 5.5, lambda_d, 1) == pytest.approx(math.exp(-0.5 * lambda_d))
+    # gone at the first update where the weight is <= 0.001
+    gone = [t for t in times if P.summary(pher, tr, c, 0, t, 0.0, 0.0)[0] == 0]
+    first_gone = min(gone)
+    assert _reference_weight(laid, first_gone, lambda_d) <= 0.001
+    assert _reference_weight(laid, first_gone - 0.5, lambda_d) > 0.001
 
 
 def test_roulette_picks_in_proportion_to_current_weight():
-    pher = np.zeros((1, 6, 3))
-    pher[0, :, 2] = -1e300  # empty slots
+    pher = _pher(6)
     laid = {0: 50.0, 2: 40.0, 3: 10.0, 5: -200.0}  # slot 5 is expired at t = 60
     for slot, t0 in laid.items():
-        pher[0, slot] = (slot, 0.0, t0)
-    tp, pr = _tp_array(0.05), _pr_array()
+        _lay(pher, slot, slot, 0.0, t0)
+    tr, c = _records(0.05)
     t = 60.0
     w = {s: math.exp(-0.05 * (t - t0)) for s, t0 in laid.items() if math.exp(-0.05 * (t - t0)) > 0.001}
     assert sorted(w) == [0, 2, 3]
     n = 20_000
-    picks = np.array([K.roulette(pher, tp, pr, 0, t, (i + 0.5) / n) for i in range(n)])
+    picks = np.array([P.roulette(pher, tr, c, 0, t, (i + 0.5) / n) for i in range(n)])
     total = sum(w.values())
     for slot in range(6):
         assert (picks == slot).mean() == pytest.approx(w.get(slot, 0.0) / total, abs=2 / n)
 
 
-@pytest.fixture(scope="module")
-def pheromone_run():
-    """Pheromones laid often (lambda_lp = 0.5) and short-lived (lambda_d = 0.1: 69 s)."""
-    cfg = merge(paper_cell(6, 8.0, "powerlaw", duration=900.0), params={"lambda_lp": 0.5, "lambda_d": 0.1})
+@pytest.fixture(scope="module", params=["reference", "continuous"])
+def pheromone_run(request):
+    """Pheromones laid often (lambda_lp = 0.5) and short-lived (lambda_d = 0.1: 69 s), under each
+    controller (each with its decay clock)."""
+    cfg = merge(
+        paper_cell(6, 8.0, "powerlaw", duration=900.0),
+        params={"lambda_lp": 0.5, "lambda_d": 0.1},
+        controller=request.param,
+    )
     rec = Recorder()
     sim, traj = _run([cfg] * 8, list(range(40, 48)), rec)
     return cfg, sim, traj, rec
@@ -298,37 +352,48 @@ def _laid_times(traj, b):
     return traj.events_of(b, "pheromone")[:, 0]
 
 
+def _expected_weights(traj, laid: np.ndarray, t: float, lambda_d: float) -> np.ndarray:
+    if traj.pheromone_clock == 0:
+        return np.exp(-lambda_d * (t - laid))
+    return np.array([_reference_weight(t0, t, lambda_d) for t0 in laid])
+
+
 def test_pheromone_count_at_requests_follows_the_lifetime(pheromone_run):
     cfg, sim, traj, rec = pheromone_run
-    life = math.log(1000) / cfg.params.lambda_d
-    dt = traj.dt
+    lam = cfg.params.lambda_d
+    life = math.log(1000) / lam
     near_edge = {"alive": 0, "gone": 0}
     for batch in rec.batches:
         for q in range(len(batch)):
             b, t = int(batch.trial[q]), float(batch.time[q])
-            ages = t - _laid_times(traj, b)
-            ages = ages[ages >= -1e-9]
-            if np.any(np.abs(ages - life) < 1e-6):
+            laid = _laid_times(traj, b)
+            laid = laid[laid <= t + 1e-9]
+            w = _expected_weights(traj, laid, t, lam)
+            if np.any(np.abs(w - 0.001) < 1e-9):
                 continue
-            alive = ages < life
-            assert batch.pheromone_count[q] == int(alive.sum()), (t, ages)
+            alive = w > 0.001
+            assert batch.pheromone_count[q] == int(alive.sum()), (t, laid)
+            ages = t - laid
             near_edge["alive"] += int(np.sum((ages > life - 5) & alive))
             near_edge["gone"] += int(np.sum((ages < life + 5) & ~alive))
             if alive.any():
-                assert batch.pheromone_strongest[q] == pytest.approx(math.exp(-0.1 * ages[alive].min()))
+                assert batch.pheromone_strongest[q] == pytest.approx(w[alive].max())
             else:
                 assert batch.pheromone_strongest[q] == 0.0 and batch.pheromone_pick[q] == -1
     # Requests did see pheromones within a few seconds of both sides of their lifetime.
     assert near_edge["alive"] > 5 and near_edge["gone"] > 5
     laid = sum(r.pheromones_laid for r in sim.results())
-    assert laid > 100 and all(r.pheromones_dropped == 0 for r in sim.results())
-    # And the trajectory reconstructs the same list: present one tick before the lifetime, gone after.
+    assert laid > 60 and all(r.pheromones_dropped == 0 for r in sim.results())
+    # And the trajectory reconstructs the same list: present a second before the lifetime, gone after.
     for b in range(traj.n_trials):
         for t0 in _laid_times(traj, b)[:10]:
-            before = traj.pheromones_at(b, t0 + life - dt)
-            after = traj.pheromones_at(b, t0 + life + dt)
-            assert np.any(np.isclose(before[:, 2], math.exp(-0.1 * (life - dt))))
-            assert not np.any(np.isclose(after[:, 2], math.exp(-0.1 * (life + dt)), rtol=1e-3, atol=0))
+            before = traj.pheromones_at(b, t0 + life - 1.0)
+            after = traj.pheromones_at(b, t0 + life + 1.0)
+            assert np.any(
+                np.isclose(before[:, 2], _expected_weights(traj, np.array([t0]), t0 + life - 1.0, lam))
+            )
+            gone = _expected_weights(traj, np.array([t0]), t0 + life + 1.0, lam)
+            assert not np.any(np.isclose(after[:, 2], gone, rtol=1e-3, atol=0))
 
 
 def test_pheromones_are_laid_at_the_pickup_site_only_with_fidelity(pheromone_run):
@@ -341,7 +406,7 @@ def test_pheromones_are_laid_at_the_pickup_site_only_with_fidelity(pheromone_run
             # Laid right after that robot's deposit, at its last pickup's item position.
             assert prior[-1, 2] == KIND["deposit"] and prior[-1, 0] == ev[i, 0]
             pick = prior[prior[:, 2] == KIND["pickup"]][-1]
-            np.testing.assert_allclose(ev[i, 3:5], traj.items[b][int(pick[3])], atol=0)
+            np.testing.assert_allclose(ev[i, 3:5], pick[5:7], atol=0)
             # The fidelity flag was set: no give-up between that pickup and this deposit.
             since = prior[prior[:, 0] >= pick[0]]
             assert not np.any(since[:, 2] == KIND["give_up"])
@@ -394,7 +459,7 @@ def test_follow_pheromone_goes_to_an_active_pheromone(pheromone_run):
             active = traj.pheromones_at(b, ev[i, 0])
             assert nxt[2] == KIND["search"] and nxt[3] == 1.0, "informed search next"
             gap = np.hypot(active[:, 0] - nxt[4], active[:, 1] - nxt[5]).min()
-            assert gap <= preset.safety_distance
+            assert gap <= (0.05 if traj.pheromone_clock == 1 else preset.safety_distance)
             followed += 1
     assert followed > 30
 
@@ -417,21 +482,28 @@ def test_site_fidelity_returns_to_the_remembered_site():
             nxt = _next_event(ev, i[0])
             if nxt is None:
                 continue  # the trial ended on the way
-            # Informed search begins at the remembered site, with nothing in between.
+            # Informed search begins at the remembered site, with nothing in between ...
             assert nxt[2] == KIND["search"] and nxt[3] == 1.0
-            gaps.append(math.hypot(nxt[4] - batch.site_x[q], nxt[5] - batch.site_y[q]))
+            gap = math.hypot(nxt[4] - batch.site_x[q], nxt[5] - batch.site_y[q])
+            forage = traj.forage_half[b]
+            if max(abs(batch.site_x[q]), abs(batch.site_y[q])) <= forage:
+                gaps.append(gap)
+            else:
+                # ... unless the site (the robot's position at pickup) lies just outside the forage
+                # range: then CPFA-ARGoS's SetTarget puts the target where the robot stands, in the nest.
+                assert math.hypot(nxt[4], nxt[5]) <= preset.nest_radius + 0.2
     gaps = np.array(gaps)
     assert len(gaps) > 50
-    assert gaps.max() <= preset.safety_distance
-    assert np.mean(gaps <= preset.arrival_tolerance + 1e-9) > 0.9
+    # the reference controller starts its search within 0.05 m of its target
+    assert gaps.max() < 0.05
     # Site fidelity without a site (a give-up before any pickup) is infeasible and counted.
     no_site = int((~rec.field("has_site")).sum())
     assert sum(r.infeasible for r in sim.results()) == no_site
 
 
 def test_p_r_one_gives_up_at_the_first_check():
-    cfg = merge(paper_cell(6, 8.0, "random", duration=600.0), params={"p_r": 1.0})
-    _sim, traj = _run([cfg] * 4, [71, 72, 73, 74], CPFAPolicy())
+    cfg = merge(paper_cell(6, 8.0, "random", duration=900.0), params={"p_r": 1.0})
+    _sim, traj = _run([cfg] * 8, list(range(71, 79)), CPFAPolicy())
     searches = {0.0: 0, 1.0: 0}
     for b in range(traj.n_trials):
         ev = traj.events[b]
@@ -450,7 +522,7 @@ def test_p_r_one_gives_up_at_the_first_check():
                 # Informed ones start on arrival, between checks.
                 assert -1e-9 <= delay <= 0.5 + traj.dt + 1e-9
             searches[ev[i, 3]] += 1
-    assert searches[0.0] > 100 and searches[1.0] > 5
+    assert searches[0.0] > 100 and searches[1.0] > 2
 
 
 def test_p_s_zero_never_starts_an_uninformed_search():

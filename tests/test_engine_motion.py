@@ -1,9 +1,11 @@
 """Physical faithfulness of the engine (spec/cpfa.md "Arena, robots, motion", "Pickup", "RETURNING").
 
-Read from recorded trajectories (record_every=1) of both robot presets, normal and crowded: resources are
-conserved, speed and turn-rate limits hold every tick, robots never overlap nor leave the walls, pickups
-happen within the pickup radius with the density the spec defines, deposits happen inside the nest, and the
-two drive laws (continuous drive, turn-then-go) hold where the target is known from outside (the nest).
+Read from recorded trajectories (record_every=1) of both robot presets under both controllers, normal and
+crowded: resources are conserved, speed and turn-rate limits hold every tick, robots never overlap nor
+leave the walls, pickups happen within the pickup radius with the density the spec defines, deposits happen
+inside the nest; and the continuous controller's two drive laws (continuous drive, turn-then-go) hold where
+the target is known from outside (the nest).  The reference controller's own mechanisms are tested in
+test_reference_controller.py.
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ import numpy as np
 import pytest
 
 from llmforage.config import ROBOT_PRESETS, footbot_example, merge, paper_cell
-from llmforage.engine import kernels as K
 from llmforage.engine.codes import RobotState
 from llmforage.engine.sim import Simulation
 from llmforage.engine.trajectory import LOG_KINDS
@@ -30,37 +31,40 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def _batch(preset: str, duration: float, tick: float = 0.1):
+def _batch(preset: str, duration: float, tick: float = 0.1, controller: str = "reference"):
     if preset == "turtlebot3":
         normal = paper_cell(6, 8.0, "powerlaw", duration=duration, tick=tick)
         crowded = paper_cell(10, 6.0, "random", duration=duration, tick=tick)
     else:
         normal = merge(footbot_example(duration=duration), trial={"tick": tick})
         crowded = merge(normal, arena={"size": 6.0}, resources={"count": 64}, trial={"robots": 10})
+    normal, crowded = (merge(c, controller=controller) for c in (normal, crowded))
     return [normal] * len(SEEDS) + [crowded] * len(SEEDS), SEEDS + [s + 100 for s in SEEDS]
 
 
 _RECORDED: dict = {}
+RUNS = [(p, c) for p in ("turtlebot3", "footbot") for c in ("reference", "continuous")]
 
 
-def _recorded(preset: str):
-    """A recorded CPFA batch per preset (3 normal + 3 crowded trials, 300 s), built once per session."""
-    if preset not in _RECORDED:
-        configs, seeds = _batch(preset, 300.0)
+def _recorded(preset: str, controller: str = "reference"):
+    """A recorded CPFA batch per preset and controller (3 normal + 3 crowded trials, 300 s), built once."""
+    key = (preset, controller)
+    if key not in _RECORDED:
+        configs, seeds = _batch(preset, 300.0, controller=controller)
         sim = Simulation(configs, seeds, record_every=1)
         sim.run(CPFAPolicy())
-        _RECORDED[preset] = (preset, configs, sim, sim.trajectory())
-    return _RECORDED[preset]
+        _RECORDED[key] = (preset, configs, sim, sim.trajectory())
+    return _RECORDED[key]
 
 
-@pytest.fixture(params=["turtlebot3", "footbot"])
+@pytest.fixture(params=RUNS, ids=[f"{p}-{c}" for p, c in RUNS])
 def run(request):
-    return _recorded(request.param)
+    return _recorded(*request.param)
 
 
-@pytest.fixture(scope="module")
-def fine_tick_run():
-    configs, seeds = _batch("turtlebot3", 100.0, tick=1 / 32)
+@pytest.fixture(scope="module", params=["reference", "continuous"])
+def fine_tick_run(request):
+    configs, seeds = _batch("turtlebot3", 100.0, tick=1 / 32, controller=request.param)
     sim = Simulation(configs, seeds, record_every=1)
     sim.run(CPFAPolicy())
     return configs, sim, sim.trajectory()
@@ -69,8 +73,9 @@ def fine_tick_run():
 def test_runs_are_not_degenerate(run):
     _preset, _configs, sim, traj = run
     assert all(r.deposited > 0 for r in sim.results())
-    moving = np.hypot(*np.diff(traj.poses[..., :2], axis=0).transpose(3, 0, 1, 2)) > 0
-    assert moving.mean() > 0.3
+    real = np.arange(traj.poses.shape[2])[None, :] < traj.robots[:, None]
+    moving = np.any(np.diff(traj.poses, axis=0) != 0, axis=-1)[:, real]
+    assert moving.mean() > 0.6
 
 
 def test_conservation_at_every_frame(run):
@@ -139,9 +144,13 @@ def _free_moves(configs, traj, margin_ticks: float = 2.0):
 
 
 def test_robots_move_along_their_heading_when_free(run):
-    # No sideways slip: away from other robots and walls the displacement follows the mid-tick heading.
+    # No sideways slip: away from other robots and walls the displacement follows the heading (the
+    # mid-tick heading of continuous drive; for the reference controller, whose segments either turn or
+    # drive, the heading of every tick in which it did not also turn).
     _name, configs, _sim, traj = run
     free, d, poses = _free_moves(configs, traj)
+    if configs[0].controller == "reference":
+        free &= np.abs(_wrap(d[..., 2])) < 1e-9
     assert free.sum() > 1000
     mid = poses[:-1, ..., 2] + 0.5 * _wrap(d[..., 2])
     direction = np.arctan2(d[..., 1], d[..., 0])
@@ -150,9 +159,9 @@ def test_robots_move_along_their_heading_when_free(run):
 
 
 def test_footbot_turns_then_goes():
-    # Turn-then-go: in a tick where it translates, its heading changes by no more than turn_tolerance
-    # (it turns by at most its heading error, which must be within the tolerance to drive).
-    _name, configs, _sim, traj = _recorded("footbot")
+    # Continuous controller, turn-then-go: in a tick where it translates, its heading changes by no more
+    # than turn_tolerance (it turns by at most its heading error, which must be within the tolerance).
+    _name, configs, _sim, traj = _recorded("footbot", "continuous")
     preset = configs[0].preset
     d = np.diff(traj.poses.astype(np.float64), axis=0)
     step = np.hypot(d[..., 0], d[..., 1])
@@ -166,13 +175,15 @@ def test_footbot_turns_then_goes():
 
 @pytest.fixture(scope="module")
 def lone_robots():
-    """Single-robot trials: with nobody to yield to, a RETURNING robot's target is exactly the nest."""
+    """Single-robot trials of the continuous controller: with nobody to yield to, a RETURNING robot's
+    target is exactly the nest."""
     out = {}
     for name in ("turtlebot3", "footbot"):
         if name == "turtlebot3":
             cfg = paper_cell(1, 8.0, "powerlaw", duration=400.0)
         else:
             cfg = merge(footbot_example(duration=400.0), trial={"robots": 1})
+        cfg = merge(cfg, controller="continuous")
         sim = Simulation([cfg] * 4, [21, 22, 23, 24], record_every=1)
         sim.run(CPFAPolicy())
         out[name] = (cfg, sim.trajectory())
@@ -232,8 +243,9 @@ def test_no_overlap_in_every_frame(run):
         assert d.min() >= 2 * preset.radius - F32_EPS, (b, d.min())
 
 
-def test_turtlebots_stay_inside_the_walls_in_every_frame():
-    configs, seeds = _batch("turtlebot3", 300.0)
+@pytest.mark.parametrize("controller", ["reference", "continuous"])
+def test_turtlebots_stay_inside_the_walls_in_every_frame(controller):
+    configs, seeds = _batch("turtlebot3", 300.0, controller=controller)
     sim = Simulation(configs, seeds, record_every=1)
     sim.run(CPFAPolicy())
     traj = sim.trajectory()
@@ -243,9 +255,10 @@ def test_turtlebots_stay_inside_the_walls_in_every_frame():
         assert np.abs(xy).max() <= traj.arena_size[b] / 2 - radius + F32_EPS, b
 
 
-def test_turtlebots_stay_inside_the_walls_without_contact():
+@pytest.mark.parametrize("controller", ["reference", "continuous"])
+def test_turtlebots_stay_inside_the_walls_without_contact(controller):
     # Away from the contact slide the walls hold: lone robots, every frame.
-    cfg = paper_cell(1, 6.0, "random", duration=300.0)
+    cfg = merge(paper_cell(1, 6.0, "random", duration=300.0), controller=controller)
     sim = Simulation([cfg] * 4, [1, 2, 3, 4], record_every=1)
     sim.run(CPFAPolicy())
     traj = sim.trajectory()
@@ -265,7 +278,8 @@ def one_thread():
 
 
 @pytest.mark.parametrize("name", ["turtlebot3", "footbot"])
-def test_no_overlap_in_double_precision_every_tick_crowded(name, one_thread):
+@pytest.mark.parametrize("controller", ["reference", "continuous"])
+def test_no_overlap_in_double_precision_every_tick_crowded(name, controller, one_thread):
     """The engine's own float64 state, tick by tick, in a crowded arena (10 robots, 6 m; and 10 foot-bots
     in a 4 m arena): centres never closer than two radii, turtlebots never through a wall."""
     if name == "turtlebot3":
@@ -273,6 +287,7 @@ def test_no_overlap_in_double_precision_every_tick_crowded(name, one_thread):
     else:
         cfg = merge(footbot_example(duration=200.0), arena={"size": 4.0}, resources={"count": 64})
         cfg = merge(cfg, trial={"robots": 10})
+    cfg = merge(cfg, controller=controller)
     preset = ROBOT_PRESETS[name]
     sim = Simulation([cfg] * 2, [31, 32])
     policy = CPFAPolicy()
@@ -283,7 +298,7 @@ def test_no_overlap_in_double_precision_every_tick_crowded(name, one_thread):
         batch = sim.advance(until=sim.times + sim.dt)
         if len(batch):
             sim.apply(batch, policy.decide(batch))
-        xy = sim.fs[:, :, [K.X, K.Y]]
+        xy = np.stack([sim.robots["x"], sim.robots["y"]], axis=-1)
         for b in range(sim.n_trials):
             worst = min(worst, _pairwise_min(xy[b], cfg.trial.robots))
         if preset.walls:
@@ -298,16 +313,18 @@ def test_no_overlap_in_double_precision_every_tick_crowded(name, one_thread):
 
 def test_pickups_within_pickup_radius_with_the_spec_density(run):
     """A pickup takes an item within the pickup radius of the robot, at a 0.5 s check, and c = 1 + the
-    items still on the ground within the density radius (sqrt(0.08) m)."""
+    items still on the ground within the density radius (sqrt(0.08) m): strictly within, as CPFA-ARGoS
+    compares, for the reference controller."""
     _name, configs, _sim, traj = run
     preset = configs[0].preset
+    reference = configs[0].controller == "reference"
     check_every = round(0.5 / traj.dt)
     kinds = {k: i for i, k in enumerate(LOG_KINDS)}
     checked = 0
     for b in range(traj.n_trials):
         items = traj.items[b]
         alive = np.ones(len(items), dtype=bool)
-        for t, r, kind, a, bb, _c in traj.events[b]:
+        for t, r, kind, a, bb, _c, _d in traj.events[b]:
             if kind != kinds["pickup"]:
                 continue
             item, r = int(a), int(r)
@@ -317,10 +334,14 @@ def test_pickups_within_pickup_radius_with_the_spec_density(run):
             assert frame % check_every == 0
             pos = traj.poses[frame, b, r, :2].astype(np.float64)
             assert np.hypot(*(items[item] - pos)) <= preset.pickup_radius + F32_EPS
-            near = np.hypot(*(items[alive] - pos).T) <= preset.density_radius
+            dist = np.hypot(*(items[alive] - pos).T)
+            near = dist < preset.density_radius if reference else dist <= preset.density_radius
             assert int(bb) == 1 + int(near.sum())
-            deposited_at_once = np.any((traj.events_of(b, "deposit")[:, :2] == (t + traj.dt, r)).all(1))
-            assert traj.carrying[frame + 1, b, r] == 1 or deposited_at_once
+            dep = traj.events_of(b, "deposit")
+            deposited_at_once = np.any(np.isclose(dep[:, 0], t + traj.dt) & (dep[:, 1] == r))
+            if frame + 1 < traj.carrying.shape[0]:
+                assert traj.carrying[frame, b, r] == 1
+                assert traj.carrying[frame + 1, b, r] == 1 or deposited_at_once
             checked += 1
     assert checked > 50
 
@@ -336,6 +357,7 @@ def test_deposits_inside_the_nest(run):
             x, y = traj.poses[frame, b, int(r), :2].astype(np.float64)
             assert math.hypot(x, y) <= preset.nest_radius + F32_EPS
             # Carried into the nest, or (an item near the nest edge) picked up in this very tick.
-            picked_at_once = np.any((traj.events_of(b, "pickup")[:, :2] == (t - traj.dt, r)).all(1))
+            picks = traj.events_of(b, "pickup")
+            picked_at_once = np.any(np.isclose(picks[:, 0], t - traj.dt) & (picks[:, 1] == r))
             assert traj.carrying[frame - 1, b, int(r)] == 1 or picked_at_once
             assert traj.carrying[frame, b, int(r)] == 0

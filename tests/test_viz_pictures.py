@@ -7,6 +7,7 @@ so its replay logic is compared with ``Trajectory.items_alive_at`` / ``pheromone
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -93,7 +94,11 @@ def test_layout_png_has_red_nest_at_centre_and_black_resources_where_placed(tmp_
     ys, xs = np.nonzero(red)
     assert abs(xs.mean() - cx) < 2 and abs(ys.mean() - cy) < 2
     nest_px = cfg.preset.nest_radius * ppm
-    assert red.sum() == pytest.approx(math.pi * nest_px**2, rel=0.15)
+    # The robots start on a grid in the nest and hide part of it.
+    poses = initial_layout(cfg, 5).poses
+    assert np.hypot(poses[:, 0], poses[:, 1]).max() + cfg.preset.radius < cfg.preset.nest_radius
+    hidden = len(poses) * math.pi * (cfg.preset.radius * ppm) ** 2
+    assert red.sum() == pytest.approx(math.pi * nest_px**2 - hidden, rel=0.2)
     assert np.hypot(xs - cx, ys - cy).max() < nest_px + 2
 
     items = initial_layout(cfg, 5).items
@@ -114,8 +119,10 @@ def test_plot_layouts_one_panel_per_distribution(tmp_path):
     img = _rgb(path)
     assert img.shape[1] > 2.5 * img.shape[0]
     red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
-    row = int(np.nonzero(red)[0].mean())
-    assert len(_runs(red[row])) == 3
+    # one red nest per panel (the robots standing in it split it into pieces a few pixels apart)
+    runs = _runs(red.any(axis=0))
+    panels = 1 + sum(1 for (_, end), (start, _) in itertools.pairwise(runs) if start - end > 20)
+    assert panels == 3
     with pytest.raises(ValueError, match="distribution"):
         plot_layouts({"clustered": paper_cell(6, 8.0, "random")}, 7, tmp_path / "bad.png")
 

@@ -25,7 +25,7 @@ from llmforage.world import (
     powerlaw_rank,
     start_poses,
 )
-from llmforage.world.layout import clustered_clusters
+from llmforage.world.layout import clustered_clusters, grid_shape
 
 SPACING = 0.15
 PRESETS = sorted(ROBOT_PRESETS)
@@ -79,8 +79,14 @@ def assert_layout_valid(cfg: SimConfig, arena: Arena, pts: np.ndarray) -> None:
     res = cfg.resources
     assert pts.shape == (res.count, 2)
     assert np.all(np.isfinite(pts))
-    # Inside the forage range: arena half-size minus the robot radius minus the wall clearance.
-    forage = cfg.arena.size / 2 - cfg.preset.radius - cfg.arena.wall_clearance
+    # Inside the forage range: arena half-size minus the robot radius minus the clearance (the arena's, or
+    # by default the preset's: 0.1 m for the TurtleBot, none for the foot-bot as in CPFA-ARGoS).
+    clearance = cfg.arena.wall_clearance
+    forage = (
+        cfg.arena.size / 2
+        - cfg.preset.radius
+        - (cfg.preset.forage_clearance if clearance is None else clearance)
+    )
     assert arena.forage_half == pytest.approx(forage)
     assert np.all(np.abs(pts) <= forage + 1e-9)
     # Clear of the nest.
@@ -310,7 +316,8 @@ def test_arena_geometry(robot, size):
     arena = Arena.from_config(cfg)
     preset = cfg.preset
     assert arena.nest_radius == preset.nest_radius
-    assert arena.forage_half == pytest.approx(size / 2 - preset.radius - 0.1)
+    assert arena.forage_half == pytest.approx(size / 2 - preset.radius - preset.forage_clearance)
+    assert preset.forage_clearance == (0.1 if robot == "turtlebot3" else 0.0)
     if preset.walls:
         assert arena.wall_half == pytest.approx(size / 2 - preset.radius)
     else:
@@ -318,9 +325,9 @@ def test_arena_geometry(robot, size):
 
 
 @pytest.mark.parametrize("robots", [1, 4, 6, 10, 25])
-def test_turtlebot_ring_start(robots):
+def test_ring_start(robots):
     cfg = _cfg(16, "random", 8.0, "turtlebot3")
-    preset = cfg.preset
+    preset = cfg.preset.model_copy(update={"start": "ring"})
     poses = start_poses(preset, robots, Arena.from_config(cfg))
     assert poses.shape == (robots, 3)
     r = np.hypot(poses[:, 0], poses[:, 1])
@@ -346,7 +353,27 @@ def test_footbot_grid_start_is_the_cpfa_example():
     poses = start_poses(cfg.preset, 6, Arena.from_config(cfg))
     xs = sorted({round(float(x), 9) for x in poses[:, 0]})
     ys = sorted({round(float(y), 9) for y in poses[:, 1]})
-    # 2 x 3 grid at 0.2 m spacing, centred at the origin.
-    assert xs == pytest.approx([-0.2, 0.0, 0.2])
-    assert ys == pytest.approx([-0.1, 0.1])
+    # CPFAExample.xml: 2 along x by 3 along y at 0.2 m spacing, centred at the origin, all facing +x.
+    assert xs == pytest.approx([-0.1, 0.1])
+    assert ys == pytest.approx([-0.2, 0.0, 0.2])
     assert len({(round(float(x), 9), round(float(y), 9)) for x, y in poses[:, :2]}) == 6
+    assert np.all(poses[:, 2] == 0.0)
+
+
+@pytest.mark.parametrize(("robots", "shape"), [(1, (1, 1)), (4, (2, 2)), (6, (2, 3)), (7, (1, 7)),
+                                               (10, (2, 5)), (24, (4, 6)), (60, (6, 10))])  # fmt: skip
+def test_grid_shape_is_the_largest_divisor_not_above_the_root(robots, shape):
+    assert grid_shape(robots) == shape
+
+
+@pytest.mark.parametrize("robots", [4, 6, 10])
+def test_turtlebot_grid_start_is_spaced_for_its_body(robots):
+    cfg = _cfg(16, "random", 8.0, "turtlebot3")
+    preset = cfg.preset
+    poses = start_poses(preset, robots, Arena.from_config(cfg))
+    a, b = grid_shape(robots)
+    assert len(np.unique(poses[:, 0].round(9))) == a and len(np.unique(poses[:, 1].round(9))) == b
+    d = np.hypot(poses[:, None, 0] - poses[None, :, 0], poses[:, None, 1] - poses[None, :, 1])
+    d[np.diag_indices(robots)] = np.inf
+    assert d.min() == pytest.approx(preset.start_spacing) and d.min() > 2 * preset.radius
+    np.testing.assert_allclose(poses[:, :2].mean(axis=0), 0.0, atol=1e-12)

@@ -3,6 +3,7 @@
 from llmforage.config.errors import ConfigError, format_validation_error
 from llmforage.config.loading import load_params, load_sim_config, merge, validate
 from llmforage.config.models import (
+    CONTROLLERS,
     DISTRIBUTIONS,
     PARAM_BOUNDS,
     PARAM_NAMES,
@@ -20,6 +21,7 @@ from llmforage.config.models import (
 from llmforage.config.presets import footbot_example, paper_cell, paper_grid, paper_training_cell
 
 __all__ = [
+    "CONTROLLERS",
     "DISTRIBUTIONS",
     "PARAM_BOUNDS",
     "PARAM_NAMES",

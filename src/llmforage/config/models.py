@@ -63,19 +63,40 @@ PARAM_BOUNDS: dict[str, tuple[float, float]] = {
 
 
 class RobotPreset(Frozen):
-    """A robot body and its motion model (spec/cpfa.md "Arena, robots, motion")."""
+    """A robot body and how it moves (spec/cpfa.md "Arena, robots, motion").
+
+    The reference controller (cpfa-reference-mechanics.md) uses the speeds, sizes, step, controller period,
+    turn command rate and proximity range; the ``continuous`` controller uses the speeds, sizes and its own
+    motion law, safety distance, tolerance and gain.
+    """
 
     name: str
-    linear_speed: float = Field(gt=0.0, le=10.0, description="m/s")
-    angular_speed: float = Field(gt=0.0, le=20.0, description="rad/s")
+    linear_speed: float = Field(gt=0.0, le=10.0, description="forward speed, m/s")
+    angular_speed: float = Field(gt=0.0, le=20.0, description="turn rate in place, rad/s")
     radius: float = Field(gt=0.0, le=1.0, description="body radius, m")
     pickup_radius: float = Field(gt=0.0, le=5.0, description="m")
     density_radius: float = Field(gt=0.0, le=5.0, description="m, for the resource density count c")
     nest_radius: float = Field(gt=0.0, le=10.0, description="m")
     search_step: float = Field(gt=0.0, le=5.0, description="m per 0.5 s search step")
-    motion: Literal["continuous", "turn_then_go"]
     walls: bool
     start: Literal["ring", "grid"]
+    start_spacing: float = Field(0.2, gt=0.0, le=10.0, description="centre spacing of the start grid, m")
+    forage_clearance: float = Field(
+        ge=0.0, le=5.0, description="forage range = arena half-size - radius - this, m (default of arena)"
+    )
+    # reference controller
+    control_period: float = Field(
+        1.0 / 16.0, gt=0.0, le=1.0, description="reference controller period, s (CPFA-ARGoS: 16 Hz)"
+    )
+    turn_seconds_per_rad: float = Field(
+        gt=0.0, le=100.0, description="s per rad the reference controller commands a turn for"
+    )
+    actuation_lag: float = Field(
+        ge=0.0, le=1.0, description="s the body follows a wheel command late (one physics step)"
+    )
+    proximity_range: float = Field(0.1, gt=0.0, le=5.0, description="proximity rays beyond the body, m")
+    # continuous controller
+    motion: Literal["continuous", "turn_then_go"]
     safety_distance: float = Field(gt=0.0, le=5.0, description="centre distance at which robots yield, m")
     arrival_tolerance: float = Field(0.05, gt=0.0, le=1.0, description="m, a target counts as reached")
     heading_gain: float = Field(3.0, gt=0.0, le=100.0, description="1/s, continuous-drive turn gain")
@@ -83,7 +104,12 @@ class RobotPreset(Frozen):
 
 
 ROBOT_PRESETS: dict[str, RobotPreset] = {
-    # TurtleBot3 Burger as in the paper's Gazebo setup; body 0.105 m is the Burger footprint (CHOICE).
+    # TurtleBot3 Burger as in the paper's Gazebo setup (0.3 m/s, 1.0 rad/s); body 0.105 m is the Burger
+    # footprint (CHOICE).  Reference controller: CPFA-ARGoS's settings and cadence (the paper's code is a
+    # migration of it), with turns commanded at the robot's true rate (CHOICE: the foot-bot's under-rotation
+    # comes from its own wheel geometry, which a TurtleBot port would not share) and Gazebo's 1 ms physics
+    # step as the actuation lag.  It starts on the reference's grid, spaced for its body (CHOICE: a ring of
+    # robots all heading for the origin is symmetric and never resolves).
     "turtlebot3": RobotPreset(
         name="turtlebot3",
         linear_speed=0.3,
@@ -93,27 +119,38 @@ ROBOT_PRESETS: dict[str, RobotPreset] = {
         density_radius=math.sqrt(0.08),
         nest_radius=0.5,
         search_step=0.15,
-        motion="continuous",
         walls=True,
-        start="ring",
+        start="grid",
+        start_spacing=0.24,
+        forage_clearance=0.1,
+        turn_seconds_per_rad=1.0,
+        actuation_lag=0.001,
+        motion="continuous",
         safety_distance=0.4,
     ),
-    # The foot-bot of CPFA-ARGoS (CPFAExample.xml).
+    # The foot-bot of CPFA-ARGoS (CPFAExample.xml): wheels 16 cm/s forward and +-8 cm/s turning on a 0.14 m
+    # axis, 8/7 rad/s; BaseController commands a turn for 0.105 m x degrees / 8 cm/s = 0.752 s per rad; in
+    # dynamics2d (10 sub-steps per 1/16 s tick) the body follows a new wheel command one sub-step late.
     "footbot": RobotPreset(
         name="footbot",
         linear_speed=0.16,
-        angular_speed=1.1,
+        angular_speed=0.16 / 0.14,
         radius=0.085,
         pickup_radius=0.13,
         density_radius=math.sqrt(0.08),
         nest_radius=0.25,
         search_step=0.08,
-        motion="turn_then_go",
         walls=False,
         start="grid",
+        forage_clearance=0.0,
+        turn_seconds_per_rad=0.105 * 180.0 / math.pi / 8.0,
+        actuation_lag=1.0 / 160.0,
+        motion="turn_then_go",
         safety_distance=0.3,
     ),
 }
+
+CONTROLLERS = ("reference", "continuous")
 
 DISTRIBUTIONS = ("clustered", "powerlaw", "random")
 #: The paper's resource count per arena side (6 m -> 64, 8 m -> 128, 10 m -> 256).
@@ -129,8 +166,11 @@ def paper_resources(arena_size: float) -> int:
 
 class ArenaConfig(Frozen):
     size: float = Field(8.0, ge=1.0, le=200.0, description="side of the square arena, m")
-    wall_clearance: float = Field(
-        0.1, ge=0.0, le=5.0, description="forage range = half-size - robot radius - this, m"
+    wall_clearance: float | None = Field(
+        None,
+        ge=0.0,
+        le=5.0,
+        description="forage range = half-size - robot radius - this, m (default: the robot preset's)",
     )
 
 
@@ -177,6 +217,9 @@ class SimConfig(Frozen):
     """One configuration: everything a trial needs except its seed's per-trial children."""
 
     robot: Literal["turtlebot3", "footbot"] = "turtlebot3"
+    controller: Literal["reference", "continuous"] = Field(
+        "reference", description="reference (CPFA-ARGoS mechanics) or continuous (idealised drive)"
+    )
     arena: ArenaConfig = ArenaConfig()
     resources: ResourceConfig = ResourceConfig()
     params: CPFAParams = CPFAParams()

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from llmforage.engine.codes import Action, Event
-from llmforage.engine.kernels import poisson_cdf as kernel_poisson_cdf
+from llmforage.engine.cpfa_logic import poisson_cdf as kernel_poisson_cdf
 from llmforage.engine.requests import Actions, DecisionBatch
 
 

@@ -10,12 +10,43 @@ from enum import IntEnum
 
 
 class RobotState(IntEnum):
-    """CPFA states (spec/cpfa.md, "State machine"); WAITING = a decision is pending or its latency runs."""
+    """CPFA states (spec/cpfa.md, "State machine"); WAITING = a decision is pending or its latency runs;
+    SURVEYING = the in-place scan after every pickup (reference controller only)."""
 
     DEPARTING = 0
     SEARCHING = 1
     RETURNING = 2
     WAITING = 3
+    SURVEYING = 4
+
+
+class TripType(IntEnum):
+    """How a trip began (a trip runs from a nest departure to the next nest arrival; the first trip of
+    every robot starts at t = 0).  Used by the behaviour profile."""
+
+    SITE_FIDELITY = 0
+    PHEROMONE = 1
+    UNINFORMED = 2
+    INITIAL = 3
+
+
+class Controller(IntEnum):
+    """Which controller moves the robots (config ``controller``)."""
+
+    REFERENCE = 0
+    CONTINUOUS = 1
+
+
+class LogKind(IntEnum):
+    """Kinds of rows in the event log (engine.trajectory.LOG_KINDS spells them)."""
+
+    PICKUP = 0
+    DEPOSIT = 1
+    PHEROMONE = 2
+    REQUEST = 3
+    ACTION = 4
+    GIVE_UP = 5
+    SEARCH = 6
 
 
 class Event(IntEnum):

@@ -20,8 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from llmforage.config.models import SimConfig
-from llmforage.engine import kernels as K
+from llmforage.engine import driver
+from llmforage.engine import state as S
 from llmforage.engine.codes import ALLOWED, Action, Event
+from llmforage.engine.cpfa_logic import apply_actions
+from llmforage.engine.pheromones import request_fields
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.trajectory import Trajectory
 from llmforage.world.layout import Arena, LayoutError, place_resources, start_poses
@@ -87,7 +90,7 @@ def _check_batch(configs: list[SimConfig]) -> None:
         raise ValueError("Simulation needs at least one trial configuration")
     first = configs[0]
     for cfg in configs[1:]:
-        for name in ("robot", "decisions", "pheromones"):
+        for name in ("robot", "controller", "decisions", "pheromones"):
             if getattr(cfg, name) != getattr(first, name):
                 raise ValueError(f"all trials of a batch must share {name!r}")
         if cfg.trial.tick != first.trial.tick or cfg.trial.duration != first.trial.duration:
@@ -95,7 +98,7 @@ def _check_batch(configs: list[SimConfig]) -> None:
 
 
 class Simulation:
-    """State of B trials as arrays over (trial, robot); see engine.kernels for the layout."""
+    """State of B trials as named record arrays over (trial, robot); see engine.state for the fields."""
 
     def __init__(
         self,
@@ -103,7 +106,12 @@ class Simulation:
         seeds: list[int | None] | None = None,
         record_every: int = 0,
         log_events: bool | None = None,
+        layouts: list[np.ndarray] | None = None,
+        poses: list[np.ndarray] | None = None,
     ) -> None:
+        """``layouts`` (per trial, (N, 2) item positions) and ``poses`` (per trial, (R, 3) x, y, heading)
+        replace the seeded layout and the preset's start poses, for scenarios and experiments of one's own;
+        items must lie inside the forage range."""
         if isinstance(configs, SimConfig):
             configs = [configs]
         configs = list(configs)
@@ -116,15 +124,19 @@ class Simulation:
         self.trial_seeds = [TrialSeeds.from_seed(s) for s in seeds]
         first = configs[0]
         self.preset = first.preset
+        self.controller = first.controller
         self.dt = float(first.trial.tick)
         self.check_every = int(round(0.5 / self.dt))
         self.n_ticks = int(round(first.trial.duration / self.dt))
         self.record_every = int(record_every)
         self.log_events = bool(record_every > 0 if log_events is None else log_events)
-        self._build()
+        for name, given in (("layouts", layouts), ("poses", poses)):
+            if given is not None and len(given) != len(configs):
+                raise ValueError(f"{name}: one entry per trial configuration")
+        self._build(layouts, poses)
 
     # --- construction --------------------------------------------------------------------------------
-    def _build(self) -> None:
+    def _build(self, given_layouts: list[np.ndarray] | None, given_poses: list[np.ndarray] | None) -> None:
         cfgs = self.configs
         p = self.preset
         nb = len(cfgs)
@@ -134,18 +146,18 @@ class Simulation:
         # on the same seeds, so place each distinct layout once and share the (read-only) array.
         cache: dict[tuple, np.ndarray] = {}
         layouts = []
-        for c, s, a in zip(cfgs, self.trial_seeds, arenas, strict=True):
+        for b, (c, s, a) in enumerate(zip(cfgs, self.trial_seeds, arenas, strict=True)):
+            if given_layouts is not None:
+                layouts.append(_checked_layout(given_layouts[b], a, b))
+                continue
             key = (c.robot, c.arena, c.resources, s.seed)
             if key not in cache:
                 cache[key] = place_resources(c, np.random.default_rng(s.layout), a)
             layouts.append(cache[key])
-        ni = max(len(x) for x in layouts)
-        self.fs = np.zeros((nb, nr, K.NF))
-        self.ints = np.zeros((nb, nr, K.NI), dtype=np.int64)
+        ni = max(max(len(x) for x in layouts), 1)
+        self.robots = np.zeros((nb, nr), dtype=S.ROBOT)
+        self.trials = np.zeros(nb, dtype=S.TRIAL)
         self.rng = np.zeros((nb, nr), dtype=np.uint64)
-        self.tp = np.stack([c.params.as_array() for c in cfgs])
-        self.tf = np.zeros((nb, K.NTF))
-        self.ti = np.zeros((nb, K.NTI), dtype=np.int64)
         self.items = np.zeros((nb, ni, 2))
         self.ialive = np.zeros((nb, ni), dtype=np.uint8)
         cell = max(p.pickup_radius, p.density_radius)
@@ -153,75 +165,49 @@ class Simulation:
         ncx = int(math.ceil(2 * half / cell)) + 1
         self.cstart = np.zeros((nb, ncx * ncx + 1), dtype=np.int64)
         self.citems = np.zeros((nb, ni), dtype=np.int64)
-        self.pher = np.zeros((nb, cfgs[0].pheromones.capacity, 3))
-        self.pher[:, :, 2] = -1e300
+        self.pher = np.zeros((nb, cfgs[0].pheromones.capacity), dtype=S.PHEROMONE)
+        self.pher["t"] = S.EMPTY_SLOT
+        self.pher["t_laid"] = S.EMPTY_SLOT
         for b, (cfg, arena, pts, seeds) in enumerate(
             zip(cfgs, arenas, layouts, self.trial_seeds, strict=True)
         ):
             n = len(pts)
             self.items[b, :n] = pts
             self.ialive[b, :n] = 1
-            self.tf[b, K.FORAGE] = arena.forage_half
-            self.tf[b, K.WALL] = arena.wall_half if math.isfinite(arena.wall_half) else 1e9
-            self.tf[b, K.GRID_ORIGIN] = -half
-            self.tf[b, K.CELL] = cell
-            self.ti[b, K.N_ITEMS] = n
-            self.ti[b, K.LEFT] = n
-            self.ti[b, K.N_ROBOTS] = cfg.trial.robots
-            self.ti[b, K.NCX] = ncx
+            tr = self.trials[b]
+            tr["forage"] = arena.forage_half
+            tr["wall"] = arena.wall_half if math.isfinite(arena.wall_half) else 1e9
+            tr["grid_origin"] = -half
+            tr["cell"] = cell
+            tr["ncx"] = ncx
+            tr["n_items"] = n
+            tr["left"] = n
+            tr["n_robots"] = cfg.trial.robots
+            for name, value in zip(S.PARAM_FIELDS, cfg.params.as_array(), strict=True):
+                tr[name] = value
             cx = ((pts[:, 0] + half) / cell).astype(np.int64)
             cy = ((pts[:, 1] + half) / cell).astype(np.int64)
             cid = cx * ncx + cy
-            order = np.argsort(cid, kind="stable")
-            self.citems[b, :n] = order
-            counts = np.bincount(cid, minlength=ncx * ncx)
-            self.cstart[b, 1:] = np.cumsum(counts)
+            self.citems[b, :n] = np.argsort(cid, kind="stable")
+            self.cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
             r = cfg.trial.robots
-            poses = start_poses(p, r, arena)
-            self.fs[b, :r, K.X] = poses[:, 0]
-            self.fs[b, :r, K.Y] = poses[:, 1]
-            self.fs[b, :r, K.TH] = poses[:, 2]
-            self.fs[b, :r, K.PICKUP_T] = -1.0
-            self.fs[b, :r, K.SITE_X] = np.nan
-            self.fs[b, :r, K.SITE_Y] = np.nan
-            self.ints[b, :r, K.PEND_ACT] = -1
-            self.ints[b, :r, K.STATE] = K.DEPARTING
+            poses = start_poses(p, r, arena) if given_poses is None else _checked_poses(given_poses[b], r, b)
+            self.robots["x"][b, :r] = poses[:, 0]
+            self.robots["y"][b, :r] = poses[:, 1]
+            self.robots["th"][b, :r] = poses[:, 2]
             self.rng[b, :r] = seeds.robot_states(r)
         self.layouts = layouts
         self.arenas = arenas
-        dec = cfgs[0].decisions
-        pr = np.zeros(K.NPR)
-        pr[K.V] = p.linear_speed
-        pr[K.W] = p.angular_speed
-        pr[K.RAD] = p.radius
-        pr[K.PICK_R] = p.pickup_radius
-        pr[K.DENS_R] = p.density_radius
-        pr[K.NEST_R] = p.nest_radius
-        pr[K.STEP] = p.search_step
-        pr[K.MOTION] = 0.0 if p.motion == "continuous" else 1.0
-        pr[K.SAFETY] = p.safety_distance
-        pr[K.TOL] = p.arrival_tolerance
-        pr[K.K_HEAD] = p.heading_gain
-        pr[K.TURN_TOL] = p.turn_tolerance
-        pr[K.DT] = self.dt
-        pr[K.CHECK_EVERY] = self.check_every
-        pr[K.T_S] = dec.t_s
-        pr[K.T_Q] = dec.t_q
-        pr[K.STARVATION] = 1.0 if dec.starvation else 0.0
-        pr[K.PHER_THRESH] = cfgs[0].pheromones.threshold
-        self.pr = pr
+        self.consts = make_consts(cfgs[0], self.dt, self.check_every)
         self.tick = np.zeros(nb, dtype=np.int64)
         nframes = self.n_ticks // self.record_every + 1 if self.record_every > 0 else 1
         shape = (nframes, nb, nr) if self.record_every > 0 else (1, 1, 1)
         self.fr_pose = np.zeros((*shape, 3), dtype=np.float32)
         self.fr_int = np.zeros((*shape, 2), dtype=np.int8)
         self.fr_trial = np.zeros((shape[0], shape[1], 2), dtype=np.int32)
-        self.ev = np.zeros((nb, 4096 if self.log_events else 1, K.LOG_FIELDS))
+        self.ev = np.zeros((nb, 4096 if self.log_events else 1, S.LOG_FIELDS))
         self.ev_n = np.zeros(nb, dtype=np.int64)
-        # Every robot starts DEPARTING, uninformed, towards a random search location.
-        for b, cfg in enumerate(cfgs):
-            for r in range(cfg.trial.robots):
-                _uninformed(self, b, r)
+        driver.init_robots(self.robots, self.rng, self.trials, self.consts[0])
 
     # --- the loop ------------------------------------------------------------------------------------
     @property
@@ -230,15 +216,16 @@ class Simulation:
 
     @property
     def done(self) -> bool:
-        return bool(np.all(self.tick >= self.n_ticks))
+        return bool(np.all((self.tick >= self.n_ticks) & (self.trials["logic_done"] == 1)))
 
     @property
     def times(self) -> np.ndarray:
         return self.tick * self.dt
 
     def advance(self, until: float | np.ndarray | None = None) -> DecisionBatch:
-        """Step every trial until some robots reach a decision point (each trial stops at the end of its
-        first such tick) or the trial reaches ``until`` seconds / its end.  Returns the new requests."""
+        """Step every trial until some robots reach a decision point (each trial pauses at the first tick
+        whose logic raised requests) or the trial reaches ``until`` seconds / its end.  Returns the new
+        requests."""
         if until is None:
             stop = np.full(self.n_trials, self.n_ticks, dtype=np.int64)
         else:
@@ -246,65 +233,63 @@ class Simulation:
                 np.ceil(np.asarray(until, dtype=np.float64) / self.dt - 1e-9).astype(np.int64), self.n_ticks
             )
             stop = np.broadcast_to(stop, (self.n_trials,)).copy()
+        kernel = driver.advance_parallel if self.n_trials >= PARALLEL_MIN_TRIALS else driver.advance_serial
         while True:
-            kernel = K.advance_parallel if self.n_trials >= PARALLEL_MIN_TRIALS else K.advance_serial
             kernel(
-                self.fs, self.ints, self.rng, self.tp, self.tf, self.ti, self.items, self.ialive,
-                self.cstart, self.citems, self.pher, self.pr, self.tick, stop, True,
-                self.fr_pose, self.fr_int, self.fr_trial, self.record_every, self.ev, self.ev_n,
-                self.log_events,
+                self.robots, self.rng, self.trials, self.consts, self.items, self.ialive, self.cstart,
+                self.citems, self.pher, self.tick, stop, True, self.fr_pose, self.fr_int, self.fr_trial,
+                self.record_every, self.ev, self.ev_n, self.log_events,
             )  # fmt: skip
             batch = self._gather()
-            if len(batch) or np.all(self.tick >= stop):
+            if len(batch) or np.all((self.tick >= stop) & (self.trials["logic_done"] == 1)):
                 return batch
             self._grow_events()
 
     def _grow_events(self) -> None:
-        if self.log_events and np.any(self.ev_n >= self.ev.shape[1] - 8 * self.ti[:, K.N_ROBOTS]):
-            grown = np.zeros((self.n_trials, self.ev.shape[1] * 2, K.LOG_FIELDS))
+        if self.log_events and np.any(self.ev_n >= self.ev.shape[1] - 8 * self.trials["n_robots"]):
+            grown = np.zeros((self.n_trials, self.ev.shape[1] * 2, S.LOG_FIELDS))
             grown[:, : self.ev.shape[1]] = self.ev
             self.ev = grown
 
     def _gather(self) -> DecisionBatch:
-        b, r = np.nonzero(self.ints[:, :, K.REQ] == K.REQ_NEW)
-        self.ints[b, r, K.REQ] = K.REQ_OUT
-        fs = self.fs[b, r]
-        ints = self.ints[b, r]
-        t = fs[:, K.REQ_T]
-        count, nearest, strongest, sx, sy, pick = K.pheromone_fields(
-            self.pher, self.tp, self.pr, b, t, fs[:, K.X], fs[:, K.Y], fs[:, K.U2]
+        b, r = np.nonzero(self.robots["req"] == S.REQ_NEW)
+        self.robots["req"][b, r] = S.REQ_OUT
+        rows = self.robots[b, r]
+        t = rows["req_t"]
+        count, nearest, strongest, sx, sy, pick = request_fields(
+            self.pher, self.trials, self.consts[0], b, t, rows["x"], rows["y"], rows["u"][:, 2].copy()
         )
-        pickup_t = fs[:, K.PICKUP_T]
-        has_site = ints[:, K.HAS_SITE] == 1
+        pickup_t = rows["pickup_t"]
+        has_site = rows["has_site"] == 1
         return DecisionBatch(
             trial=b.astype(np.int64),
             robot=r.astype(np.int64),
-            event=ints[:, K.PEND_EVENT].astype(np.int8),
+            event=rows["pend_event"].astype(np.int8),
             time=t,
-            x=fs[:, K.X],
-            y=fs[:, K.Y],
-            heading=fs[:, K.TH],
-            carrying=ints[:, K.CARRY] == 1,
-            fidelity=ints[:, K.FIDELITY] == 1,
+            x=rows["x"],
+            y=rows["y"],
+            heading=rows["th"],
+            carrying=rows["carrying"] == 1,
+            fidelity=rows["fidelity"] == 1,
             has_site=has_site,
-            site_x=np.where(has_site, fs[:, K.SITE_X], np.nan),
-            site_y=np.where(has_site, fs[:, K.SITE_Y], np.nan),
-            density=ints[:, K.DENSITY].copy(),
+            site_x=np.where(has_site, rows["site_x"], np.nan),
+            site_y=np.where(has_site, rows["site_y"], np.nan),
+            density=rows["density"].copy(),
             since_pickup=np.where(pickup_t >= 0, t - pickup_t, t),
-            search_elapsed=fs[:, K.SEARCH_EL],
-            starvation_count=ints[:, K.STARVE_N].copy(),
-            deposited_by_robot=ints[:, K.DEPOSITS].copy(),
+            search_elapsed=rows["search_el"],
+            starvation_count=rows["starve_n"].copy(),
+            deposited_by_robot=rows["deposits"].copy(),
             pheromone_count=count,
             pheromone_nearest=nearest,
             pheromone_strongest=strongest,
             pheromone_strongest_x=sx,
             pheromone_strongest_y=sy,
             pheromone_pick=pick,
-            uniforms=fs[:, [K.U0, K.U1, K.U2]],
-            p_r=self.tp[b, K.P_R],
-            lambda_sf=self.tp[b, K.LAMBDA_SF],
+            uniforms=rows["u"].copy(),
+            p_r=self.trials["p_r"][b],
+            lambda_sf=self.trials["lambda_sf"][b],
             seeds=np.array([self.trial_seeds[i].seed for i in b], dtype=np.int64),
-            t_q=float(self.pr[K.T_Q]),
+            t_q=float(self.consts[0]["t_q"]),
             check_period=self.check_every * self.dt,
         )
 
@@ -323,17 +308,17 @@ class Simulation:
                 if not (0 <= a < len(Action) and _ALLOWED_TABLE[e, a])
             ]
             raise ValueError(f"actions not allowed for their events: {bad[:5]}")
-        if np.any(self.ints[batch.trial, batch.robot, K.REQ] != K.REQ_OUT):
+        if np.any(self.robots["req"][batch.trial, batch.robot] != S.REQ_OUT):
             raise ValueError("apply() got an answer for a robot with no outstanding request")
         latency = np.maximum(actions.latency.astype(np.float64), 0.0)
         if not np.all(np.isfinite(latency)):
             raise ValueError("latency must be finite")
         release = batch.time + latency
         now = self.tick[batch.trial] * self.dt
-        K.apply_actions(
-            self.fs, self.ints, self.rng, self.tp, self.tf, self.ti, self.pher, self.pr,
-            batch.trial, batch.robot, act.astype(np.int64), actions.pheromone.astype(np.int64),
-            release, now.astype(np.float64), self.ev, self.ev_n, self.log_events,
+        apply_actions(
+            self.robots, self.rng, self.trials, self.consts[0], self.pher, batch.trial, batch.robot,
+            act.astype(np.int64), actions.pheromone.astype(np.int64), release, now.astype(np.float64),
+            self.ev, self.ev_n, self.log_events,
         )  # fmt: skip
 
     def run(self, policy, progress=None) -> list[TrialResult]:
@@ -351,22 +336,29 @@ class Simulation:
         out = []
         for b, (cfg, seeds) in enumerate(zip(self.configs, self.trial_seeds, strict=True)):
             r = cfg.trial.robots
+            tr = self.trials[b]
             out.append(
                 TrialResult(
                     seed=seeds.seed,
                     config_hash=cfg.config_hash(),
                     label=cfg.label(),
-                    deposited=int(self.ti[b, K.DEPOSITED]),
-                    remaining=int(self.ti[b, K.LEFT]),
-                    carried=int(self.ints[b, :r, K.CARRY].sum()),
-                    pheromones_laid=int(self.ti[b, K.LAID]),
-                    pheromones_dropped=int(self.ti[b, K.PHER_DROPPED]),
-                    infeasible=int(self.ti[b, K.INFEASIBLE]),
-                    requests=int(self.ti[b, K.N_REQ]),
-                    deposits_by_robot=[int(v) for v in self.ints[b, :r, K.DEPOSITS]],
+                    deposited=int(tr["deposited"]),
+                    remaining=int(tr["left"]),
+                    carried=int(self.robots["carrying"][b, :r].sum()),
+                    pheromones_laid=int(tr["laid"]),
+                    pheromones_dropped=int(tr["pher_dropped"]),
+                    infeasible=int(tr["infeasible"]),
+                    requests=int(tr["n_req"]),
+                    deposits_by_robot=[int(v) for v in self.robots["deposits"][b, :r]],
                 )
             )
         return out
+
+    def profile(self) -> dict:
+        """Where the robots' time went (engine.profile): mean and sd over the trials of this batch."""
+        from llmforage.engine.profile import behaviour_profile
+
+        return behaviour_profile(self)
 
     def trajectory(self) -> Trajectory:
         if self.record_every <= 0:
@@ -388,34 +380,64 @@ class Simulation:
             forage_half=np.array([a.forage_half for a in self.arenas]),
             nest_radius=float(self.preset.nest_radius),
             robot_radius=float(self.preset.radius),
-            lambda_d=self.tp[:, K.LAMBDA_D].copy(),
-            pheromone_threshold=float(self.pr[K.PHER_THRESH]),
+            lambda_d=self.trials["lambda_d"].copy(),
+            pheromone_threshold=float(self.consts[0]["pher_thresh"]),
             seeds=np.array([s.seed for s in self.trial_seeds], dtype=np.int64),
             configs=[c.model_dump_json() for c in self.configs],
             pheromone_capacity=int(self.pher.shape[1]),
+            pheromone_clock=int(self.consts[0]["pher_clock"]),
         )
 
 
-def _uninformed(sim: Simulation, b: int, r: int) -> None:
-    # The first random search location comes from the robot's own stream, as in every later trip.
-    sim.ints[b, r, K.PEND_ACT] = K.A_UNINFORMED
-    sim.ints[b, r, K.PEND_PHER] = -1
-    K.execute_action(
-        sim.fs,
-        sim.ints,
-        sim.rng,
-        sim.tp,
-        sim.tf,
-        sim.ti,
-        sim.pher,
-        sim.pr,
-        b,
-        r,
-        0.0,
-        sim.ev,
-        sim.ev_n,
-        False,
-    )
+def _checked_layout(items: np.ndarray, arena: Arena, b: int) -> np.ndarray:
+    items = np.asarray(items, dtype=np.float64).reshape(-1, 2)
+    if len(items) and np.abs(items).max() > arena.forage_half + 1e-9:
+        raise LayoutError(f"layouts[{b}]: items must lie inside the forage range +-{arena.forage_half:g} m")
+    return items
+
+
+def _checked_poses(poses: np.ndarray, robots: int, b: int) -> np.ndarray:
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.shape != (robots, 3):
+        raise ValueError(f"poses[{b}]: expected shape ({robots}, 3) (x, y, heading), got {poses.shape}")
+    return poses
+
+
+def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
+    """The one-record CONSTS array of a batch: robot preset, controller, tick, decision settings."""
+    p = cfg.preset
+    dec = cfg.decisions
+    c = np.zeros(1, dtype=S.CONSTS)
+    reference = cfg.controller == "reference"
+    values = {
+        "controller": S.REFERENCE if reference else S.CONTINUOUS,
+        "dt": dt,
+        "check_every": check_every,
+        "v": p.linear_speed,
+        "yaw": p.angular_speed,
+        "radius": p.radius,
+        "pick_r": p.pickup_radius,
+        "dens_r": p.density_radius,
+        "nest_r": p.nest_radius,
+        "step": p.search_step,
+        "q": p.control_period,
+        "turn_s_per_rad": p.turn_seconds_per_rad,
+        "lag": p.actuation_lag,
+        "prox_range": p.proximity_range,
+        "motion": 0 if p.motion == "continuous" else 1,
+        "safety": p.safety_distance,
+        "tol": p.arrival_tolerance,
+        "k_head": p.heading_gain,
+        "turn_tol": p.turn_tolerance,
+        "t_s": dec.t_s,
+        "t_q": dec.t_q,
+        "starvation": 1 if dec.starvation else 0,
+        "pher_thresh": cfg.pheromones.threshold,
+        "pher_clock": 1 if reference else 0,
+    }
+    for name, value in values.items():
+        c[0][name] = value
+    return c
 
 
 __all__ = ["LayoutError", "Simulation", "TrialResult", "TrialSeeds"]

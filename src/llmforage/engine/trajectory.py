@@ -2,8 +2,13 @@
 log (pickups, deposits, pheromones laid, decision requests and actions), to one compressed ``.npz`` file.
 
 Pictures, animations and the viewer read this data and never drive the simulation (design.md).  Pheromone
-weights need no per-frame storage: a pheromone laid at t0 has weight exp(-lambda_d (t - t0)) and is gone at
-weight <= threshold, so ``pheromones_at`` reconstructs the list exactly from the laying events.
+weights need no per-frame storage: a pheromone's weight is a function of its laying event and the clock
+the engine used (engine.pheromones.weight), and it is gone at weight <= threshold, so ``pheromones_at``
+reconstructs the list exactly from the laying events.
+
+Event rows are (time, robot, kind, a, b, c, d); per kind: pickup (item, density, site x, site y), deposit
+(trial total, x, y), pheromone (x, y, decay stamp), request (event, x, y), action (action, event, slot),
+give_up (by decision, x, y), search (informed, x, y).
 """
 
 from __future__ import annotations
@@ -14,9 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-# Event log columns: time, robot, kind, a, b, c (see engine.kernels LOG_*).
-LOG_KINDS = ("pickup", "deposit", "pheromone", "request", "action", "give_up", "search")
-FORMAT_VERSION = 1
+from llmforage.engine.codes import LogKind
+
+#: Event kinds by their code (engine.codes.LogKind).
+LOG_KINDS = tuple(k.name.lower() for k in LogKind)
+FORMAT_VERSION = 2
+PHEROMONE_UPDATE_S = 0.5
 
 
 @dataclass
@@ -40,6 +48,7 @@ class Trajectory:
     seeds: np.ndarray
     configs: list[str]  # SimConfig JSON per trial
     pheromone_capacity: int = 256
+    pheromone_clock: int = 0  # 0 continuous decay, 1 CPFA-ARGoS (whole-second stamps, 0.5 s updates)
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -70,9 +79,17 @@ class Trajectory:
         # The engine keeps at most `capacity` pheromones, replacing the oldest (= weakest) one when full,
         # so the list at time t is among the last `capacity` laid.
         laid = laid[laid[:, 0] <= t + 1e-9][-self.pheromone_capacity :]
-        w = np.exp(-self.lambda_d[trial] * (t - laid[:, 0]))
+        w = self.pheromone_weight(trial, laid, t)
         keep = w > self.pheromone_threshold
         return np.stack([laid[keep, 3], laid[keep, 4], w[keep]], axis=1) if keep.any() else np.zeros((0, 3))
+
+    def pheromone_weight(self, trial: int, laid: np.ndarray, t: float) -> np.ndarray:
+        """Weights at time t of pheromone-laying event rows (engine.pheromones.weight, vectorised)."""
+        lam = self.lambda_d[trial]
+        if self.pheromone_clock == 0:
+            return np.exp(-lam * (t - laid[:, 0]))
+        updated = np.floor(t / PHEROMONE_UPDATE_S + 1e-9) * PHEROMONE_UPDATE_S
+        return np.where(updated <= laid[:, 0] + 1e-9, 1.0, np.exp(-lam * (updated - laid[:, 5])))
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
@@ -100,6 +117,7 @@ class Trajectory:
             "robot_radius": self.robot_radius,
             "pheromone_threshold": self.pheromone_threshold,
             "pheromone_capacity": self.pheromone_capacity,
+            "pheromone_clock": self.pheromone_clock,
             "configs": self.configs,
             "log_kinds": list(LOG_KINDS),
         }
@@ -134,5 +152,6 @@ class Trajectory:
                 pheromone_threshold=meta["pheromone_threshold"],
                 seeds=data["seeds"],
                 configs=meta["configs"],
-                pheromone_capacity=int(meta.get("pheromone_capacity", 256)),
+                pheromone_capacity=int(meta["pheromone_capacity"]),
+                pheromone_clock=int(meta["pheromone_clock"]),
             )

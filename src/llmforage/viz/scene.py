@@ -36,6 +36,7 @@ STATE_COLOURS: dict[RobotState, str] = {
     RobotState.SEARCHING: "#ff9800",
     RobotState.RETURNING: "#2ca02c",
     RobotState.WAITING: "#9e9e9e",
+    RobotState.SURVEYING: "#e91e63",
 }
 
 # The paper's box plot: LLM-Foraging blue, GA-CPFA orange; then rules green, others from the rest of tab10.

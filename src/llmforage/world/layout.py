@@ -35,7 +35,8 @@ class Arena:
     def from_config(cls, cfg: SimConfig) -> Arena:
         preset = cfg.preset
         half = cfg.arena.size / 2.0
-        forage = half - preset.radius - cfg.arena.wall_clearance
+        clearance = cfg.arena.wall_clearance
+        forage = half - preset.radius - (preset.forage_clearance if clearance is None else clearance)
         if forage <= preset.nest_radius + cfg.resources.nest_clearance:
             raise LayoutError(
                 f"arena.size = {cfg.arena.size:g} m leaves no forage range outside the nest "
@@ -234,21 +235,24 @@ def place_resources(cfg: SimConfig, rng: np.random.Generator, arena: Arena | Non
     return DISTRIBUTION_REGISTRY[cfg.resources.distribution](cfg, arena, rng)
 
 
+def grid_shape(robots: int) -> tuple[int, int]:
+    """(along x, along y) of the foot-bot start grid: a is the largest divisor of N not above sqrt(N)
+    (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, cpfa-reference-mechanics.md)."""
+    a = max(d for d in range(1, math.isqrt(robots) + 1) if robots % d == 0)
+    return a, robots // a
+
+
 def start_poses(preset: RobotPreset, robots: int, arena: Arena) -> np.ndarray:
     """(R, 3) x, y, heading.  turtlebot3: evenly spaced on rings just outside the nest, facing outward
-    (CHOICE); footbot: a grid at 0.2 m spacing at the origin (CPFAExample: 2 x 3 for 6)."""
+    (CHOICE); footbot: a grid centred on the origin at 0.2 m spacing, a along x by b along y (x fastest),
+    every robot facing +x (CPFAExample.xml: 2 x 3 for 6)."""
     if preset.start == "grid":
-        spacing = max(0.2, 2 * preset.radius + 0.03)
-        cols = max(1, math.ceil(math.sqrt(robots * 1.5)))
-        if robots == 6:
-            cols = 3
+        spacing = preset.start_spacing
+        a, b = grid_shape(robots)
         idx = np.arange(robots)
-        x = (idx % cols - (cols - 1) / 2) * spacing
-        rows = math.ceil(robots / cols)
-        y = (idx // cols - (rows - 1) / 2) * spacing
-        heading = np.arctan2(y, x)
-        heading[(x == 0) & (y == 0)] = 0.0
-        poses = np.stack([x, y, heading], axis=1)
+        x = (idx % a - (a - 1) / 2) * spacing
+        y = (idx // a - (b - 1) / 2) * spacing
+        poses = np.stack([x, y, np.zeros(robots)], axis=1)
     else:
         gap = 2 * preset.radius + 0.05
         out = []
@@ -259,8 +263,8 @@ def start_poses(preset: RobotPreset, robots: int, arena: Arena) -> np.ndarray:
             k = min(capacity, robots - len(out))
             offset = 0.5 * ring * (2 * math.pi / capacity)
             for i in range(k):
-                a = offset + 2 * math.pi * i / k
-                out.append((radius * math.cos(a), radius * math.sin(a), a))
+                ang = offset + 2 * math.pi * i / k
+                out.append((radius * math.cos(ang), radius * math.sin(ang), ang))
             ring += 1
         poses = np.array(out, dtype=np.float64)
     reach = np.abs(poses[:, :2]).max() if robots else 0.0

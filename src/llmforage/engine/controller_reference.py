@@ -1,0 +1,144 @@
+"""The reference CPFA controller's decision logic (CPFA-ARGoS source/CPFA/CPFA_controller.cpp, as
+cpfa-reference-mechanics.md describes it; spec/cpfa.md for the parameters).
+
+Per engine tick, for every robot, before it moves:
+
+- DEPARTING, on the 0.5 s check, uninformed: with probability p_s (never while the target is still the
+  origin, which every robot heads for at start-up) stop and start SEARCHING where it stands; else, within
+  0.05 m of its edge target, pick a new random search location.  Informed (site fidelity, pheromone):
+  within 0.05 m of the target, every tick, start SEARCHING.
+- SEARCHING, on the check only: pick up the FIRST item (placement order) within the pickup radius,
+  remember the robot's own position as the site, count the density, go SURVEYING; otherwise, once
+  "reached" (squared distance < 0.05, i.e. within 0.224 m, true on every check of an uninformed walk),
+  give up with probability p_r, or issue the next step from the robot's ACTUAL heading: uninformed
+  heading + N(0, omega) on every check, whether or not the last step was finished (the running segment
+  is not interrupted, so about every other step is absorbed); informed only after a real arrival (within
+  0.05 m), heading + N(0, sigma(t)) bounded to [-pi, pi], the step counter t advancing only on taken steps.
+  With starvation decisions (LLM mode) p_r is off and SEARCH_STARVATION_DECISION fires instead.
+- RETURNING, every tick: inside the nest (r < nest radius) deposit, maybe lay a pheromone, ask for the
+  next trip, with no stop: the segment towards the centre is not cancelled, so the robot drives on.
+- SURVEYING runs inside the movement layer (engine.motion_reference.survey_instant).
+"""
+
+from __future__ import annotations
+
+import math
+
+from llmforage.engine.cpfa_logic import (
+    begin_search,
+    execute_action,
+    give_up,
+    nest_arrival,
+    nest_bookkeeping,
+    random_edge_target,
+    request,
+    take_item,
+)
+from llmforage.engine.items import near
+from llmforage.engine.jit import njit
+from llmforage.engine.motion_reference import SEARCH_REACHED_SQ, TARGET_TOL, set_target, stop
+from llmforage.engine.rng import normal, uniform
+from llmforage.engine.state import (
+    DEPARTING,
+    EV_STARVATION,
+    REQ_NONE,
+    RETURNING,
+    SEARCHING,
+    SURVEYING,
+    TWO_PI,
+    WAITING,
+)
+
+
+@njit(inline="always", cache=True)
+def _bound(a):
+    # CPFA_controller::GetBound: roll a value into [-pi, pi] by whole turns.
+    while a < -math.pi:
+        a += TWO_PI
+    while a > math.pi:
+        a -= TWO_PI
+    return a
+
+
+@njit(inline="always", cache=True)
+def _step(rob, tr, c, turn):
+    h = rob.th + turn
+    set_target(rob, tr, c, rob.x + c.step * math.cos(h), rob.y + c.step * math.sin(h))
+
+
+@njit(inline="always", cache=True)
+def uninformed_step(rob, rng, tr, c, b, r):
+    rob.steps_search[0] += 1
+    _step(rob, tr, c, tr.rho_u * normal(rng, b, r))
+
+
+@njit(inline="always", cache=True)
+def informed_step(rob, rng, tr, c, b, r):
+    omega = tr.rho_u
+    sigma = omega + (2.0 * TWO_PI - omega) * math.exp(-tr.lambda_i * rob.steps)
+    rob.steps += 1
+    rob.steps_search[1] += 1
+    _step(rob, tr, c, _bound(sigma * normal(rng, b, r)))
+
+
+@njit(inline="always", cache=True)
+def robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+    rob = rb[r]
+    nest_bookkeeping(rob, c, t, c.dt)
+    state = rob.state
+    if state == WAITING:
+        if rob.req == REQ_NONE and t >= rob.wait_until - 1e-9:
+            execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+        return
+    if state == DEPARTING:
+        dx = rob.tx - rob.x
+        dy = rob.ty - rob.y
+        dist = math.sqrt(dx * dx + dy * dy)
+        if rob.informed == 0:
+            if check:
+                if not (rob.tx == 0.0 and rob.ty == 0.0) and uniform(rng, b, r) < tr.p_s:
+                    stop(rob)
+                    begin_search(rob, c, 0, t, b, r, ev, ev_n, log)
+                    uninformed_step(rob, rng, tr, c, b, r)
+                elif dist < TARGET_TOL:
+                    random_edge_target(rob, rng, tr, b, r, t)
+        elif dist < TARGET_TOL:
+            begin_search(rob, c, 1, t, b, r, ev, ev_n, log)
+    elif state == SEARCHING:
+        if not check:
+            return
+        _count, _nearest, item = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.pick_r, False)
+        if item >= 0:
+            ialive[b, item] = 0
+            around, _n, _f = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.dens_r, False)
+            take_item(rob, tr, b, r, item, 1 + around, rob.x, rob.y, t, ev, ev_n, log)
+            rob.state = SURVEYING
+            rob.survey_n = 0
+            set_target(rob, tr, c, 0.0, 0.0)
+            return
+        if c.starvation == 1:
+            if rob.search_el >= rob.next_starve - 1e-9:
+                rob.starve_n += 1
+                request(rob, rng, tr, b, r, EV_STARVATION, t, ev, ev_n, log)
+                return
+        dx = rob.tx - rob.x
+        dy = rob.ty - rob.y
+        d2 = dx * dx + dy * dy
+        if d2 < SEARCH_REACHED_SQ:
+            if c.starvation == 0 and uniform(rng, b, r) < tr.p_r:
+                give_up(rob, tr, c, b, r, t, 0.0, ev, ev_n, log)
+                return
+            if rob.informed == 0:
+                uninformed_step(rob, rng, tr, c, b, r)
+            elif d2 < TARGET_TOL * TARGET_TOL:
+                informed_step(rob, rng, tr, c, b, r)
+    elif state == RETURNING:
+        if rob.x * rob.x + rob.y * rob.y < c.nest_r * c.nest_r:
+            nest_arrival(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+
+
+@njit(cache=True)
+def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+    """The decision logic of every robot of trial b at time t (``check``: a 0.5 s check)."""
+    for r in range(tr.n_robots):
+        robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log)

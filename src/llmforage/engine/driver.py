@@ -1,0 +1,149 @@
+"""The trial driver: runs every trial of a batch on its own clock until a decision point (design.md, "The one
+loop"; engine.sim is the Python side).
+
+One engine tick of trial b at time t = tick * dt:
+
+1. the controller's decision logic at t (checks every 0.5 s); if it raised decision requests, the trial
+   pauses here and returns them, and resumes after the policy's answers with the rest of the tick;
+2. the reference controller senses and avoids (every robot, from the poses at t);
+3. every robot moves through [t, t + dt) (the reference controller event by event inside the tick),
+   bodies are kept apart, the tick's frame is recorded.
+
+A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch, and
+trials run in parallel (numba prange) for large batches.
+"""
+
+from __future__ import annotations
+
+from llmforage.engine import controller_continuous, controller_reference
+from llmforage.engine.counters import credit
+from llmforage.engine.cpfa_logic import random_edge_target
+from llmforage.engine.jit import njit, prange
+from llmforage.engine.motion_reference import integrate, sense_and_avoid
+from llmforage.engine.physics import resolve_contact
+from llmforage.engine.state import (
+    CONTINUOUS,
+    DEPARTING,
+    NEVER,
+    REFERENCE,
+    TRIP_INITIAL,
+    WAITING,
+    WHEEL_ZERO,
+)
+
+
+@njit(cache=True)
+def init_robots(robots, rng, trials, c):
+    """Start-up: every robot DEPARTING, uninformed, on its initial trip.  The reference controller heads
+    for the origin first (p_s is off until its first edge target); the continuous one for a random
+    search location drawn from the robot's own stream."""
+    for b in range(robots.shape[0]):
+        tr = trials[b]
+        for r in range(tr.n_robots):
+            rob = robots[b, r]
+            rob.state = DEPARTING
+            rob.informed = 0
+            rob.pend_act = -1
+            rob.pickup_t = -1.0
+            rob.in_trip = 1
+            rob.trip_type = TRIP_INITIAL
+            rob.trips_started[TRIP_INITIAL] += 1
+            rob.dwell_since = -1.0
+            rob.first_pickup_t = NEVER
+            rob.first_search_t = NEVER
+            rob.first_exit_t = NEVER
+            rob.first_edge_t = NEVER
+            rob.sh = rob.th
+            if c.controller == REFERENCE:
+                rob.tx = 0.0
+                rob.ty = 0.0
+            else:
+                random_edge_target(rob, rng, tr, b, r, 0.0)
+
+
+@njit(inline="always", cache=True)
+def _record(fr_pose, fr_int, fr_trial, rb, tr, b, f):
+    if f < fr_pose.shape[0]:
+        for r in range(tr.n_robots):
+            fr_pose[f, b, r, 0] = rb[r].x
+            fr_pose[f, b, r, 1] = rb[r].y
+            fr_pose[f, b, r, 2] = rb[r].th
+            fr_int[f, b, r, 0] = rb[r].state
+            fr_int[f, b, r, 1] = rb[r].carrying
+        fr_trial[f, b, 0] = tr.deposited
+        fr_trial[f, b, 1] = tr.left
+
+
+@njit(inline="always", cache=True)
+def _move_reference(rb, tr, c):
+    n = tr.n_robots
+    sense_and_avoid(rb, n, c, c.dt)
+    for i in range(n):
+        rob = rb[i]
+        if rob.state == WAITING:
+            credit(rob, WHEEL_ZERO, c.dt, 0.0)
+            continue
+        x0 = rob.x
+        y0 = rob.y
+        integrate(rob, tr, c, c.dt)
+        if rob.x != x0 or rob.y != y0:
+            rob.x, rob.y = resolve_contact(rb, n, i, x0, y0, rob.x, rob.y, tr.wall, c.radius)
+
+
+@njit(cache=True)
+def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b):  # fmt: skip
+    rb = robots[b]
+    tr = trials[b]
+    c = consts[0]
+    dt = c.dt
+    while True:
+        i = tick[b]
+        t = i * dt
+        if tr.logic_done == 0:
+            before = tr.n_req
+            check = i % c.check_every == 0
+            if c.controller == REFERENCE:
+                controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
+                                           ev, ev_n, log)  # fmt: skip
+            else:
+                controller_continuous.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
+                                            ev, ev_n, log)  # fmt: skip
+            tr.logic_done = 1
+            if stop_on_request and tr.n_req > before:
+                return
+        if record_every > 0 and i % record_every == 0:
+            _record(fr_pose, fr_int, fr_trial, rb, tr, b, i // record_every)
+        if i >= stop_tick[b]:
+            return
+        if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
+            return
+        if c.controller == REFERENCE:
+            _move_reference(rb, tr, c)
+        else:
+            controller_continuous.move(rb, tr, c)
+        tick[b] = i + 1
+        tr.logic_done = 0
+
+
+@njit(parallel=True, cache=True)
+def advance_parallel(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                     stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log):  # fmt: skip
+    """Run every trial b from tick[b] to stop_tick[b] (its logic included), or until it raises decision
+    requests (when stop_on_request); trials in parallel."""
+    for b in prange(robots.shape[0]):
+        advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b)  # fmt: skip
+
+
+@njit(cache=True)
+def advance_serial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log):  # fmt: skip
+    """As advance_parallel, one trial after another: for small batches, where waking a thread pool on
+    every call costs more than it saves."""
+    for b in range(robots.shape[0]):
+        advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b)  # fmt: skip
+
+
+__all__ = ["CONTINUOUS", "REFERENCE", "advance_parallel", "advance_serial", "init_robots"]

@@ -1,0 +1,48 @@
+"""Contact between bodies: robots never overlap each other, nor leave the walls (spec/cpfa.md "Arena").
+
+A move that would bring a robot within two radii of another loses its component towards that robot, so it
+slides along instead of pushing (or stopping dead, which deadlocks two robots that turn against each other);
+if it still overlaps, it does not translate.  Both controllers use this after their own motion.
+"""
+
+from __future__ import annotations
+
+import math
+
+from llmforage.engine.jit import njit
+
+
+@njit(inline="always", cache=True)
+def resolve_contact(rb, n, i, x0, y0, x1, y1, wall, radius):
+    """The admissible end of robot i's move from (x0, y0) to (x1, y1) given the others' current poses."""
+    two_r2 = 4.0 * radius * radius
+    nx = min(max(x1, -wall), wall)
+    ny = min(max(y1, -wall), wall)
+    if nx == x0 and ny == y0:
+        return nx, ny
+    for j in range(n):
+        if j == i:
+            continue
+        ox = rb[j].x - x0
+        oy = rb[j].y - y0
+        if (nx - x0 - ox) ** 2 + (ny - y0 - oy) ** 2 < two_r2:
+            od = math.sqrt(ox * ox + oy * oy)
+            if od > 1e-12:
+                ux = ox / od
+                uy = oy / od
+                push = (nx - x0) * ux + (ny - y0) * uy
+                if push > 0.0:
+                    nx -= push * ux
+                    ny -= push * uy
+    # the slide may have carried the robot back past a wall
+    nx = min(max(nx, -wall), wall)
+    ny = min(max(ny, -wall), wall)
+    for j in range(n):
+        if j == i:
+            continue
+        ox = rb[j].x
+        oy = rb[j].y
+        nd2 = (nx - ox) ** 2 + (ny - oy) ** 2
+        if nd2 < two_r2 and nd2 < (x0 - ox) ** 2 + (y0 - oy) ** 2:
+            return x0, y0
+    return nx, ny

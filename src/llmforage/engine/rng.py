@@ -1,0 +1,40 @@
+"""Per-robot random streams of the kernels: splitmix64, one 64-bit state per robot.
+
+Each robot's stream is seeded from its trial's seed (engine.sim.TrialSeeds), so a trial's randomness never
+depends on the other trials of its batch, nor on the order in which robots are processed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from llmforage.engine.jit import njit
+from llmforage.engine.state import TWO_PI
+
+
+@njit(inline="always", cache=True)
+def uniform(rng, b, r):
+    """U[0, 1) from robot (b, r)'s splitmix64 stream."""
+    s = rng[b, r] + np.uint64(0x9E3779B97F4A7C15)
+    rng[b, r] = s
+    z = s
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(inline="always", cache=True)
+def normal(rng, b, r):
+    """N(0, 1) by Box-Muller from two uniforms of the same stream."""
+    u1 = 1.0 - uniform(rng, b, r)
+    u2 = uniform(rng, b, r)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+
+
+@njit(inline="always", cache=True)
+def wrap(a):
+    """An angle in [-pi, pi)."""
+    return (a + math.pi) % TWO_PI - math.pi

@@ -1,0 +1,222 @@
+"""Named engine state: numpy record dtypes over (trial, robot), and the integer codes the kernels use.
+
+The whole swarm of a batch is a structured array ``robots[b, r]`` (ROBOT), one record per trial
+``trials[b]`` (TRIAL, which also carries that trial's seven CPFA parameters), and one record of constants
+``consts`` (CONSTS: the robot preset, the tick, the decision settings).  Kernels read and write fields by
+name (``rob.x``, ``tr.deposited``), as do Python and the tests (``sim.robots["x"]``); design.md asks for
+names instead of integer column indices, and numba compiles record field access to fixed offsets.
+
+Integer codes are taken from ``engine.codes`` at import, so the kernels cannot drift from the enums that
+policies, decisions and pictures use (numba freezes module globals as compile-time constants).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from llmforage.engine.codes import Action, Controller, Event, LogKind, RobotState, TripType
+
+# --- codes (mirrors of engine.codes) ----------------------------------------------------------------
+DEPARTING = int(RobotState.DEPARTING)
+SEARCHING = int(RobotState.SEARCHING)
+RETURNING = int(RobotState.RETURNING)
+WAITING = int(RobotState.WAITING)
+SURVEYING = int(RobotState.SURVEYING)
+N_STATES = len(RobotState)
+
+EV_POST_DEPOSIT = int(Event.POST_DEPOSIT_DECISION)
+EV_ARRIVAL = int(Event.CENTRAL_ZONE_ARRIVAL_DECISION)
+EV_STARVATION = int(Event.SEARCH_STARVATION_DECISION)
+
+A_SITE = int(Action.USE_SITE_FIDELITY)
+A_PHER = int(Action.FOLLOW_PHEROMONE)
+A_UNINFORMED = int(Action.UNINFORMED_SEARCH)
+A_CONTINUE = int(Action.CONTINUE_SEARCH)
+A_RETURN = int(Action.RETURN_FOR_INFO)
+
+TRIP_SITE = int(TripType.SITE_FIDELITY)
+TRIP_PHER = int(TripType.PHEROMONE)
+TRIP_UNINFORMED = int(TripType.UNINFORMED)
+TRIP_INITIAL = int(TripType.INITIAL)
+N_TRIPS = len(TripType)
+
+REFERENCE = int(Controller.REFERENCE)
+CONTINUOUS = int(Controller.CONTINUOUS)
+
+LOG_PICKUP = int(LogKind.PICKUP)
+LOG_DEPOSIT = int(LogKind.DEPOSIT)
+LOG_PHEROMONE = int(LogKind.PHEROMONE)
+LOG_REQUEST = int(LogKind.REQUEST)
+LOG_ACTION = int(LogKind.ACTION)
+LOG_GIVE_UP = int(LogKind.GIVE_UP)
+LOG_SEARCH = int(LogKind.SEARCH)
+LOG_FIELDS = 7  # time, robot, kind, a, b, c, d
+
+# A request that is new (not yet handed out), or handed out and awaiting its answer.
+REQ_NONE, REQ_NEW, REQ_OUT = 0, 1, 2
+
+# Wheel command classes of the behaviour profile: stopped, turning in place, driving forward.
+WHEEL_ZERO, WHEEL_TURN, WHEEL_FORWARD = 0, 1, 2
+N_WHEELS = 3
+
+TWO_PI = 2.0 * math.pi
+NEVER = -1.0  # a "first time" that has not happened yet
+
+_NS = (N_STATES,)
+ROBOT = np.dtype(
+    [
+        # pose and current target
+        ("x", "f8"),
+        ("y", "f8"),
+        ("th", "f8"),
+        ("tx", "f8"),
+        ("ty", "f8"),
+        # CPFA state (spec/cpfa.md "State machine")
+        ("state", "i8"),
+        ("carrying", "i8"),
+        ("informed", "i8"),
+        ("fidelity", "i8"),  # the flag f: set on pickup, cleared on give-up
+        ("has_site", "i8"),
+        ("density", "i8"),  # c at the last pickup
+        ("steps", "i8"),  # informed search steps taken (t in sigma(t))
+        ("site_x", "f8"),
+        ("site_y", "f8"),
+        ("search_el", "f8"),  # seconds SEARCHING in the current search
+        ("next_starve", "f8"),
+        ("pickup_t", "f8"),
+        ("starve_n", "i8"),
+        ("deposits", "i8"),
+        # decision requests (engine.requests)
+        ("req", "i8"),
+        ("pend_act", "i8"),
+        ("pend_pher", "i8"),
+        ("pend_event", "i8"),
+        ("wait_until", "f8"),
+        ("req_t", "f8"),
+        ("u", "f8", (3,)),
+        # movement layer of the reference controller (engine.motion_reference)
+        ("phase", "i8"),
+        ("phase_left", "f8"),
+        ("phase_el", "f8"),
+        ("rate", "f8"),
+        ("cur_kind", "i8"),
+        ("cur_amount", "f8"),
+        ("cur_avoid", "i8"),
+        ("stack", "i8"),
+        ("stack_amount", "f8"),
+        ("stack_avoid", "i8"),
+        ("avoiding", "i8"),
+        ("idle", "i8"),
+        ("survey_n", "i8"),
+        ("cmd_kind", "i8"),  # the wheel command the body last followed (WHEEL_*), and its rate
+        ("cmd_rate", "f8"),
+        ("lag_kind", "i8"),  # the previous command, still acting for lag_left seconds (actuation lag)
+        ("lag_rate", "f8"),
+        ("lag_left", "f8"),
+        # continuous controller (engine.controller_continuous)
+        ("sh", "f8"),
+        ("stuck", "i8"),
+        # behaviour profile counters (engine.profile): seconds, metres, counts
+        ("t_state", "f8", _NS),
+        ("t_wheel", "f8", (N_STATES, N_WHEELS)),
+        ("t_avoid", "f8", _NS),
+        ("t_idle", "f8", _NS),
+        ("path", "f8", _NS),
+        ("t_search", "f8", (2,)),  # uninformed, informed
+        ("path_search", "f8", (2,)),
+        ("steps_search", "i8", (2,)),
+        ("in_trip", "i8"),
+        ("trip_type", "i8"),
+        ("trip_food", "i8"),
+        ("trip_t", "f8", _NS),
+        ("trips", "i8", (N_TRIPS,)),
+        ("trips_food", "i8", (N_TRIPS,)),
+        ("trips_time", "f8", (N_TRIPS, N_STATES)),
+        ("trips_started", "i8", (N_TRIPS,)),
+        ("pickups", "i8"),
+        ("density_sum", "f8"),
+        ("pickup_dist_sum", "f8"),
+        ("give_ups", "i8"),
+        ("avoid_episodes", "i8"),
+        ("avoid_trigger_t", "f8"),
+        ("boundary_events", "i8"),
+        ("dwell_since", "f8"),
+        ("dwell_total", "f8"),
+        ("dwell_n", "i8"),
+        ("t_in_nest", "f8"),
+        ("first_pickup_t", "f8"),
+        ("first_search_t", "f8"),
+        ("first_exit_t", "f8"),
+        ("first_edge_t", "f8"),
+    ],
+    align=True,
+)
+
+TRIAL = np.dtype(
+    [
+        ("forage", "f8"),  # forage range half-width, m
+        ("wall", "f8"),  # robots' centres stay inside +-wall (1e9: no walls)
+        ("grid_origin", "f8"),
+        ("cell", "f8"),
+        ("ncx", "i8"),
+        ("n_items", "i8"),
+        ("n_robots", "i8"),
+        ("deposited", "i8"),
+        ("left", "i8"),
+        ("laid", "i8"),
+        ("pher_dropped", "i8"),
+        ("infeasible", "i8"),
+        ("n_req", "i8"),
+        ("logic_done", "i8"),  # the logic of the current tick has run (a trial may pause after it)
+        # the seven CPFA parameters (config.models.PARAM_NAMES)
+        ("p_s", "f8"),
+        ("p_r", "f8"),
+        ("rho_u", "f8"),
+        ("lambda_i", "f8"),
+        ("lambda_sf", "f8"),
+        ("lambda_lp", "f8"),
+        ("lambda_d", "f8"),
+    ],
+    align=True,
+)
+
+CONSTS = np.dtype(
+    [
+        ("controller", "i8"),
+        ("dt", "f8"),
+        ("check_every", "i8"),
+        # robot preset
+        ("v", "f8"),  # forward speed, m/s
+        ("yaw", "f8"),  # turn rate, rad/s
+        ("radius", "f8"),
+        ("pick_r", "f8"),
+        ("dens_r", "f8"),
+        ("nest_r", "f8"),
+        ("step", "f8"),
+        ("q", "f8"),  # reference controller period, s
+        ("turn_s_per_rad", "f8"),  # how long the reference commands a turn per radian
+        ("lag", "f8"),  # the body follows the wheel command this much later, s
+        ("prox_range", "f8"),
+        # continuous controller
+        ("motion", "i8"),  # 0 continuous drive, 1 turn-then-go
+        ("safety", "f8"),
+        ("tol", "f8"),
+        ("k_head", "f8"),
+        ("turn_tol", "f8"),
+        # decisions and pheromones
+        ("t_s", "f8"),
+        ("t_q", "f8"),
+        ("starvation", "i8"),
+        ("pher_thresh", "f8"),
+        ("pher_clock", "i8"),  # 0: continuous decay; 1: reference (whole-second laying, 0.5 s updates)
+    ],
+    align=True,
+)
+
+# t: the time its decay counts from; t_laid: when it was laid (they differ under the reference clock).
+PHEROMONE = np.dtype([("x", "f8"), ("y", "f8"), ("t", "f8"), ("t_laid", "f8")], align=True)
+EMPTY_SLOT = -1e300  # laying time of a free pheromone slot
+
+PARAM_FIELDS = ("p_s", "p_r", "rho_u", "lambda_i", "lambda_sf", "lambda_lp", "lambda_d")
