@@ -87,6 +87,7 @@ def build_config(
     tick: float | None,
     params: Path | None,
     default_params: bool = True,
+    controller: str | None = None,
 ) -> SimConfig:
     base = load_sim_config(config) if config else SimConfig()
     explicit_count = False
@@ -99,6 +100,8 @@ def build_config(
     overrides: dict[str, dict[str, Any]] = {"trial": {}, "arena": {}, "resources": {}}
     if robot is not None:
         overrides["robot"] = robot  # type: ignore[assignment]
+    if controller is not None:
+        overrides["controller"] = controller  # type: ignore[assignment]
     if robots is not None:
         overrides["trial"]["robots"] = robots
     if duration is not None:
@@ -200,6 +203,54 @@ def print_run(result, console: Console = out) -> None:
         print_llm_metrics(result.llm, console)
 
 
+#: The measures ``run --profile`` prints (the JSON carries every measure of engine.profile).
+PROFILE_ROWS = (
+    ("frac_time_state.DEPARTING", "time DEPARTING (fraction)"),
+    ("frac_time_state.SEARCHING", "time SEARCHING"),
+    ("frac_time_state.RETURNING", "time RETURNING"),
+    ("frac_time_state.SURVEYING", "time SURVEYING"),
+    ("frac_time_state.WAITING", "time WAITING"),
+    ("frac_time_wheels.turn", "turning in place"),
+    ("frac_time_wheels.forward", "driving forward"),
+    ("frac_time_wheels.zero", "stopped"),
+    ("frac_time_avoidance_active", "avoidance active"),
+    ("ground_speed_m_per_s.DEPARTING", "ground speed DEPARTING, m/s"),
+    ("ground_speed_m_per_s.SEARCHING", "ground speed SEARCHING, m/s"),
+    ("ground_speed_m_per_s.RETURNING", "ground speed RETURNING, m/s"),
+    ("searching_uninformed_search.ground_speed_m_per_s", "uninformed search speed, m/s"),
+    ("completed_trips_per_robot", "completed trips per robot"),
+    ("per_trip_mean_total_s", "time per trip, s"),
+    ("per_trip_mean_time_s.DEPARTING", "  of it DEPARTING, s"),
+    ("per_trip_mean_time_s.SEARCHING", "  of it SEARCHING, s"),
+    ("per_trip_mean_time_s.RETURNING", "  of it RETURNING, s"),
+    ("per_trip_mean_time_s.SURVEYING", "  of it SURVEYING, s"),
+    ("per_trip_type.site_fidelity.completed", "trips by site fidelity"),
+    ("per_trip_type.pheromone.completed", "trips following a pheromone"),
+    ("per_trip_type.uninformed.completed", "uninformed trips"),
+    ("give_ups_total", "give-ups"),
+    ("pheromones_laid_total", "pheromones laid"),
+    ("survey_time_per_pickup_s", "survey time per pickup, s"),
+    ("time_to_first_pickup_s_mean_over_robots", "time to first pickup, s"),
+    ("nest_dwell_after_arrival_mean_s", "nest dwell after arrival, s"),
+    ("avoidance.episodes_per_robot_minute", "avoidance episodes per robot-minute"),
+)
+
+
+def print_profile(profile: dict[str, Any], console: Console = out) -> None:
+    from llmforage.engine.profile import flatten
+
+    flat = flatten(profile)
+    table = Table(title=f"behaviour profile (mean ± sd over {profile['trials']} trials)")
+    table.add_column("measure")
+    table.add_column("mean", justify="right")
+    table.add_column("sd", justify="right")
+    for key, label in PROFILE_ROWS:
+        value = flat.get(key)
+        if value is not None and value["mean"] is not None:
+            table.add_row(label, f"{value['mean']:.4g}", f"{value['sd']:.3g}")
+    console.print(table)
+
+
 def print_llm_metrics(m: dict[str, Any], console: Console = out) -> None:
     fb = m.get("fallbacks", {})
     console.print(
@@ -224,6 +275,10 @@ ResourcesOpt = Annotated[
 DistOpt = Annotated[str | None, typer.Option("--distribution", help=f"one of {', '.join(DISTRIBUTIONS)}")]
 DurationOpt = Annotated[float | None, typer.Option("--duration", help="simulated seconds (default 1200)")]
 TickOpt = Annotated[float | None, typer.Option("--tick", help="integration step, s (default 0.1)")]
+ControllerOpt = Annotated[
+    str | None,
+    typer.Option("--controller", help="reference (CPFA-ARGoS mechanics, default) or continuous (idealised)"),
+]
 ParamsOpt = Annotated[Path | None, typer.Option("--params", help="CPFA parameters TOML (llmforage tune)")]
 
 
@@ -238,6 +293,7 @@ def run(
     duration: DurationOpt = None,
     tick: TickOpt = None,
     params: ParamsOpt = None,
+    controller: ControllerOpt = None,
     trials: Annotated[int, typer.Option(help="number of trials")] = 10,
     seed: Annotated[
         int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")
@@ -257,6 +313,9 @@ def run(
     ] = None,
     record: Annotated[Path | None, typer.Option(help="write a trajectory (.npz) here")] = None,
     record_every: Annotated[int, typer.Option(help="ticks between recorded frames")] = 10,
+    profile: Annotated[
+        bool, typer.Option("--profile", help="print where the robots' time goes (--json: a profile object)")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object and nothing else")] = False,
 ) -> None:
     """Run trials of one configuration and print deposits per trial and mean ± sd."""
@@ -268,7 +327,9 @@ def run(
             raise UsageError(f"--trials = {trials}; allowed [1, 100000]")
         if record is not None and record_every < 1:
             raise UsageError(f"--record-every = {record_every}; allowed [1, 1000000]")
-        cfg = build_config(config, robot, robots, arena, resources, distribution, duration, tick, params)
+        cfg = build_config(
+            config, robot, robots, arena, resources, distribution, duration, tick, params, True, controller
+        )
         base_seed = draw_seed() if seed is None else seed
         if base_seed < 0:
             raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
@@ -286,6 +347,7 @@ def run(
                 base_seed,
                 record_every=record_every if record else 0,
                 progress=lambda f: bar.update(task, completed=f),
+                profile=profile,
             )
         if record is not None and result.trajectory is not None:
             result.trajectory.save(record)
@@ -301,6 +363,8 @@ def run(
             sys.stdout.write(json.dumps(result.as_dict()) + "\n")
         else:
             print_run(result)
+            if result.profile is not None:
+                print_profile(result.profile)
             if record is not None:
                 out.print(f"trajectory: {record}")
             if decisions is not None:

@@ -38,6 +38,7 @@ class RunResult:
     wall_time_s: float
     llm: dict[str, Any] | None = None
     trajectory: Trajectory | None = None
+    profile: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -67,6 +68,8 @@ class RunResult:
         }
         if self.llm is not None:
             out["llm"] = self.llm
+        if self.profile is not None:
+            out["profile"] = self.profile
         out.update(self.extra)
         return out
 
@@ -87,8 +90,10 @@ def run_trials(
     base_seed: int | None = None,
     record_every: int = 0,
     progress: Callable[[float], None] | None = None,
+    profile: bool = False,
 ) -> RunResult:
-    """All trials as one batch: trials run in parallel over cores; LLM calls of all trials go out together."""
+    """All trials as one batch: trials run in parallel over cores; LLM calls of all trials go out together.
+    With ``profile``, the result carries the behaviour profile (engine.profile) of the batch."""
     if base_seed is None:
         base_seed = draw_seed()
     cfg = prepare_config(cfg, policy)
@@ -106,4 +111,5 @@ def run_trials(
         wall_time_s=wall,
         llm=metrics,
         trajectory=sim.trajectory() if record_every > 0 else None,
+        profile=sim.profile() if profile else None,
     )
