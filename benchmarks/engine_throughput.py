@@ -1,8 +1,9 @@
 """Engine throughput: robot-simulated-seconds per wall-second (issue: foundation, "Speed").
 
 Cases: one trial of 6 robots, and a batch of 100 trials x 6 robots, 1200 s each, on the paper's training
-arena (8 x 8 m, 128 powerlaw), CPFA cascade policy, tick 0.1 s unless --tick.  Compilation is excluded
-(a warm-up run first); layout construction is reported separately.  Prints one JSON object.
+arena (8 x 8 m, 128 powerlaw), CPFA cascade policy, tick 0.1 s unless --tick; both controllers (the
+reference controller, the default, and the idealised continuous one) from one run.  Compilation is
+excluded (a warm-up run first); layout construction is reported separately.  Prints one JSON object.
 
     .venv/bin/python benchmarks/engine_throughput.py [--tick 0.1] [--repeat 3]
 """
@@ -16,13 +17,13 @@ import time
 
 import numpy as np
 
-from llmforage.config import SimConfig, TrialConfig, paper_cell
+from llmforage.config import CONTROLLERS, SimConfig, TrialConfig, merge, paper_cell
 from llmforage.engine.sim import Simulation
 from llmforage.policies.cpfa import CPFAPolicy
 
 
-def case(trials: int, robots: int, duration: float, tick: float, repeat: int) -> dict:
-    base = paper_cell(robots, 8.0, "powerlaw")
+def case(trials: int, robots: int, duration: float, tick: float, repeat: int, controller: str) -> dict:
+    base = merge(paper_cell(robots, 8.0, "powerlaw"), controller=controller)
     cfg = base.model_copy(update={"trial": TrialConfig(robots=robots, duration=duration, tick=tick)})
     best = None
     build = None
@@ -38,6 +39,7 @@ def case(trials: int, robots: int, duration: float, tick: float, repeat: int) ->
             best, build = t2 - t1, t1 - t0
     robot_seconds = trials * robots * duration
     return {
+        "controller": controller,
         "trials": trials,
         "robots": robots,
         "duration_s": duration,
@@ -56,14 +58,20 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     SimConfig()  # import/validation warm-up
-    Simulation(paper_cell(6, 8.0, "powerlaw"), [0]).run(CPFAPolicy())  # JIT warm-up (cached on disk)
+    for controller in CONTROLLERS:  # JIT warm-up of both batch paths (cached on disk)
+        warm = merge(paper_cell(6, 8.0, "powerlaw", duration=10.0), controller=controller)
+        Simulation([warm] * 8, list(range(8))).run(CPFAPolicy())
+        Simulation(warm, [0]).run(CPFAPolicy())
     report = {
         "benchmark": "engine_throughput",
         "cores": os.cpu_count(),
         "numba_threads": int(os.environ.get("NUMBA_NUM_THREADS", os.cpu_count() or 1)),
-        "single_trial": case(1, 6, 1200.0, args.tick, args.repeat),
-        "batch_100": case(100, 6, 1200.0, args.tick, args.repeat),
     }
+    for controller in CONTROLLERS:
+        report[controller] = {
+            "single_trial": case(1, 6, 1200.0, args.tick, args.repeat, controller),
+            "batch_100": case(100, 6, 1200.0, args.tick, args.repeat, controller),
+        }
     print(json.dumps(report, indent=2))
 
 
