@@ -30,6 +30,48 @@ def test_run_json_prints_one_object_with_seeds_and_summary():
     assert data["config"]["resources"]["count"] == 128  # the paper's count for the default 8 m arena
 
 
+def test_run_profile_json_carries_where_the_time_goes():
+    res = invoke(
+        "run", "--robot", "footbot", "--arena", "10", "--trials", "2", "--seed", "1", "--duration", "300",
+        "--profile", "--json",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    profile = json.loads(res.stdout)["profile"]
+    shares = profile["frac_time_state"]
+    assert set(shares) == {"DEPARTING", "SEARCHING", "RETURNING", "WAITING", "SURVEYING"}
+    assert sum(v["mean"] for v in shares.values()) == pytest.approx(1.0, abs=1e-6)
+    assert shares["SURVEYING"]["mean"] > 0  # the reference controller surveys after every pickup
+    wheels = profile["frac_time_wheels"]
+    assert sum(wheels[w]["mean"] for w in ("zero", "turn", "forward")) == pytest.approx(1.0, abs=1e-6)
+    measures = (
+        "completed_trips_per_robot",
+        "survey_time_per_pickup_s",
+        "nest_dwell_after_arrival_mean_s",
+        "time_to_first_pickup_s_mean_over_robots",
+        "give_ups_total",
+        "pheromones_laid_total",
+    )
+    for key in measures:
+        assert profile[key]["mean"] is not None, key
+    assert profile["per_trip_type"]["pheromone"]["mean_time_s"]["SEARCHING"]["mean"] is not None
+    assert profile["trials"] == 2
+
+
+def test_run_profile_table_and_the_continuous_controller():
+    res = invoke("run", "--trials", "2", "--seed", "3", "--duration", "120", "--profile")
+    assert res.exit_code == 0, res.output
+    assert "behaviour profile" in res.output and "survey time per pickup" in res.output
+    ref = json.loads(invoke("run", "--trials", "2", "--seed", "3", "--duration", "300", "--json").stdout)
+    cont = json.loads(
+        invoke(
+            "run", "--trials", "2", "--seed", "3", "--duration", "300", "--json", "--controller", "continuous"
+        ).stdout
+    )
+    assert ref["config"]["controller"] == "reference" and cont["config"]["controller"] == "continuous"
+    # the idealised controller never stops to plan, survey or avoid: it forages far more
+    assert cont["summary"]["mean"] > 1.3 * ref["summary"]["mean"]
+
+
 def test_run_is_reproducible_from_the_printed_seed():
     first = json.loads(invoke("run", "--trials", "2", "--duration", "60", "--json").stdout)
     again = json.loads(
@@ -55,6 +97,7 @@ def test_resources_default_to_the_papers_count(arena, expected):
         (["--policy", "oracle"], "--policy"),
         (["--policy", "llm", "--latency", "sometimes"], "--latency"),
         (["--robot", "roomba"], "robot"),
+        (["--controller", "teleport"], "controller"),
     ],
 )
 def test_bad_input_exits_2_with_the_field_and_writes_nothing(tmp_path, args, needle):
