@@ -6,7 +6,7 @@ seeds for every cell, and prints one JSON object: per cell the mean and sd of de
 items collected, how many cells exceed 90 %, and the training cell at 720 s and 1200 s.  A policy can only
 show an advantage where the world is not emptied anyway.
 
-    .venv/bin/python benchmarks/paper_grid_saturation.py [--params FILE] [--trials 10] [--controller reference]
+    .venv/bin/python benchmarks/paper_grid_saturation.py [--params FILE] [--trials 10] [--controller C]
 """
 
 from __future__ import annotations
