@@ -18,7 +18,13 @@ from llmforage.config.models import (
     TrialConfig,
     paper_resources,
 )
-from llmforage.config.presets import footbot_example, paper_cell, paper_grid, paper_training_cell
+from llmforage.config.presets import (
+    SHIPPED_PARAMS,
+    footbot_example,
+    paper_cell,
+    paper_grid,
+    paper_training_cell,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -26,6 +32,7 @@ __all__ = [
     "PARAM_BOUNDS",
     "PARAM_NAMES",
     "ROBOT_PRESETS",
+    "SHIPPED_PARAMS",
     "ArenaConfig",
     "CPFAParams",
     "ConfigError",

@@ -6,6 +6,8 @@ random}, 1200 s trials; the GA trained on 6 robots / 128 / powerlaw / 8 x 8 m wi
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from llmforage.config.models import (
     DISTRIBUTIONS,
     PAPER_RESOURCES,
@@ -15,6 +17,9 @@ from llmforage.config.models import (
     SimConfig,
     TrialConfig,
 )
+
+#: The shipped GA-CPFA parameters (data/ga_cpfa_paper.toml; data/README.txt says how they were made).
+SHIPPED_PARAMS = Path(__file__).resolve().parents[1] / "data" / "ga_cpfa_paper.toml"
 
 PAPER_ROBOTS = (4, 6, 8, 10)
 PAPER_ARENAS = (6.0, 8.0, 10.0)

@@ -1,0 +1,226 @@
+"""Experiment files: a grid of configurations, trials per cell, and the policies to compare (paper Sec. 5;
+spec/llm-foraging.md "Experiment protocol").
+
+    [experiment]
+    name = "paper"
+    trials = 10            # every policy in a cell gets the same seed list: base_seed + 0 .. trials - 1
+    duration = 1200.0
+    base_seed = 0
+    baseline = "GA-CPFA"   # improvements are reported relative to this policy (default: the first)
+
+    [grid]                 # a named preset, or robots x arenas x distributions
+    preset = "paper"
+
+    [[policies]]
+    name = "GA-CPFA"
+    kind = "cpfa"
+    params = "shipped"     # the shipped GA-CPFA set; "cpfa-example"; or a parameters TOML path
+
+    [[policies]]
+    name = "LLM-Foraging"
+    kind = "llm"
+    backend = "openai"
+    model = "gpt-5-mini"
+    latency = "fixed:6.6"
+
+Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
+the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from llmforage.config.errors import ConfigError
+from llmforage.config.loading import validate
+from llmforage.config.models import DISTRIBUTIONS, Frozen, paper_resources
+from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
+
+EXPERIMENT_PRESETS = ("paper", "quick")
+PARAMS_NAMED = ("shipped", "cpfa-example")
+
+
+class GridSpec(Frozen):
+    """The configurations: ``preset = "paper"`` (the paper's 36 cells) or explicit lists (their product)."""
+
+    preset: Literal["paper"] | None = None
+    robots: list[Annotated[int, Field(ge=1, le=10_000)]] | None = None
+    arenas: list[Annotated[float, Field(ge=1.0, le=200.0)]] | None = None
+    distributions: list[Literal["clustered", "powerlaw", "random"]] | None = None
+    resources: Annotated[int, Field(ge=1, le=1_000_000)] | None = Field(
+        None, description="items per cell (default: the paper's count for the arena)"
+    )
+
+    @model_validator(mode="after")
+    def _preset_or_lists(self) -> GridSpec:
+        lists = (self.robots, self.arenas, self.distributions)
+        if self.preset is not None and any(v is not None for v in lists):
+            raise ValueError("give either preset or robots/arenas/distributions, not both")
+        if self.preset is None and any(v is None or not v for v in lists):
+            raise ValueError("without a preset, robots, arenas and distributions must all be non-empty lists")
+        return self
+
+    def cells(self) -> list[tuple[int, float, str]]:
+        """(robots, arena, distribution) in the paper's order: distribution, then team size, then arena."""
+        if self.preset == "paper":
+            robots, arenas, dists = list(PAPER_ROBOTS), list(PAPER_ARENAS), list(DISTRIBUTIONS)
+        else:
+            robots, arenas, dists = self.robots or [], self.arenas or [], self.distributions or []
+        return [(r, float(a), d) for d in dists for r in robots for a in arenas]
+
+    def resources_for(self, arena: float) -> int:
+        return self.resources if self.resources is not None else paper_resources(arena)
+
+
+class _PolicyBase(Frozen):
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9 _.+-]*$")
+
+
+class CPFAPolicySpec(_PolicyBase):
+    """The CPFA cascade with one parameter set for every cell."""
+
+    kind: Literal["cpfa"]
+    params: str = Field("shipped", description="'shipped', 'cpfa-example' or a parameters TOML path")
+
+
+class PerConfigPolicySpec(_PolicyBase):
+    """The CPFA cascade with each cell's own tuned parameters (``llmforage tune --per-config`` output)."""
+
+    kind: Literal["cpfa-per-config"]
+    params_dir: str = Field(min_length=1, description="folder of per-cell parameter files")
+
+
+class RulesPolicySpec(_PolicyBase):
+    kind: Literal["rules"]
+    params: str = "shipped"
+
+
+class LLMPolicySpec(_PolicyBase):
+    """LLM-Foraging: each robot asks its own model (with the same CPFA parameters as the baseline)."""
+
+    kind: Literal["llm"]
+    backend: Literal["embedded", "openai", "openai-compatible"] = "embedded"
+    model: str | None = None
+    base_url: str | None = None
+    latency: str = Field("fixed:6.6", description="fixed:<s>, measured or none")
+    timeout: float = Field(30.0, gt=0.0, le=3600.0, description="per-call budget, s")
+    concurrency: int | None = Field(None, ge=1, le=4096)
+    params: str = "shipped"
+
+    @field_validator("latency")
+    @classmethod
+    def _latency(cls, value: str) -> str:
+        text = value.strip().lower()
+        if text in ("measured", "none"):
+            return text
+        if text.startswith("fixed:"):
+            try:
+                seconds = float(text.removeprefix("fixed:"))
+            except ValueError:
+                seconds = -1.0
+            if 0.0 <= seconds < float("inf"):
+                return text
+        raise ValueError("must be 'measured', 'none' or 'fixed:<seconds >= 0>' (e.g. fixed:6.6)")
+
+
+PolicySpec = Annotated[
+    CPFAPolicySpec | PerConfigPolicySpec | RulesPolicySpec | LLMPolicySpec, Field(discriminator="kind")
+]
+
+
+class ExperimentSpec(Frozen):
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    trials: int = Field(10, ge=1, le=100_000, description="trials per cell and policy")
+    duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds per trial")
+    base_seed: int = Field(0, ge=0, le=2**62)
+    robot: Literal["turtlebot3", "footbot"] = "turtlebot3"
+    controller: Literal["reference", "continuous"] = "reference"
+    tick: float = Field(0.1, gt=0.0, le=0.5)
+    baseline: str | None = Field(None, description="policy the others are compared with (default: first)")
+    batch: int | None = Field(None, ge=1, le=100_000, description="trials per task (default: all of a cell)")
+
+
+class Experiment(Frozen):
+    """A whole experiment file; ``text`` is kept out of the model and hashed by :func:`load_experiment`."""
+
+    experiment: ExperimentSpec
+    grid: GridSpec
+    policies: list[PolicySpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _names(self) -> Experiment:
+        names = [p.name for p in self.policies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"policy names must be unique, got {names}")
+        base = self.experiment.baseline
+        if base is not None and base not in names:
+            raise ValueError(f"experiment.baseline = {base!r} is not a policy name; allowed: {names}")
+        return self
+
+    @property
+    def baseline(self) -> str:
+        return self.experiment.baseline or self.policies[0].name
+
+    @property
+    def seeds(self) -> list[int]:
+        return [self.experiment.base_seed + i for i in range(self.experiment.trials)]
+
+    def policy(self, name: str):
+        for p in self.policies:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+
+class LoadedExperiment(Frozen):
+    """An experiment with where it came from: its text (hashed into the results store) and folder."""
+
+    spec: Experiment
+    text: str
+    source: str
+    folder: str
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    def resolve(self, path: str) -> Path:
+        """A path of the file, relative to the file's folder."""
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else Path(self.folder) / p
+
+
+def preset_text(name: str) -> str:
+    if name not in EXPERIMENT_PRESETS:
+        raise ConfigError(f"experiment preset {name!r}; allowed: {', '.join(EXPERIMENT_PRESETS)}")
+    return resources.files("llmforage").joinpath(f"data/experiments/{name}.toml").read_text()
+
+
+def parse_experiment(text: str, source: str = "<text>", folder: str = ".") -> LoadedExperiment:
+    try:
+        data: dict[str, Any] = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    spec = validate(Experiment, data, source)
+    return LoadedExperiment(spec=spec, text=text, source=source, folder=folder)
+
+
+def load_experiment(path_or_preset: str | Path) -> LoadedExperiment:
+    """An experiment from a TOML file, or a shipped preset by name (``paper``, ``quick``)."""
+    text_name = str(path_or_preset)
+    path = Path(text_name)
+    if text_name in EXPERIMENT_PRESETS and not path.exists():
+        return parse_experiment(preset_text(text_name), f"preset {text_name}", ".")
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such experiment file (or a preset: {', '.join(EXPERIMENT_PRESETS)})")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file ({exc})") from exc
+    return parse_experiment(text, str(path), str(path.resolve().parent))

@@ -1,0 +1,109 @@
+"""Experiment files (config.experiment): the presets, the grid, policies by kind, and bad input that names
+the field and its allowed values."""
+
+from __future__ import annotations
+
+import pytest
+
+from llmforage.config import ConfigError
+from llmforage.config.experiment import load_experiment, parse_experiment
+from llmforage.config.presets import paper_grid
+
+BASE = """
+[experiment]
+name = "t"
+trials = 3
+duration = 60.0
+
+[grid]
+robots = [4]
+arenas = [6.0]
+distributions = ["random"]
+
+[[policies]]
+name = "GA-CPFA"
+kind = "cpfa"
+"""
+
+
+def test_paper_preset_is_the_papers_protocol():
+    loaded = load_experiment("paper")
+    spec = loaded.spec
+    assert spec.experiment.trials == 10 and spec.experiment.duration == 1200.0
+    cells = spec.grid.cells()
+    assert len(cells) == 36
+    # the paper's order and cells: exactly config.presets.paper_grid()
+    expected = [(c.trial.robots, c.arena.size, c.resources.distribution) for c in paper_grid()]
+    assert cells == expected
+    assert [p.name for p in spec.policies] == ["GA-CPFA", "LLM-Foraging"]
+    llm = spec.policy("LLM-Foraging")
+    assert (llm.backend, llm.model, llm.latency, llm.timeout) == ("openai", "gpt-5-mini", "fixed:6.6", 30.0)
+    assert spec.baseline == "GA-CPFA"
+    assert spec.seeds == list(range(10))
+    assert len(loaded.sha256) == 64
+
+
+def test_quick_preset_is_small():
+    spec = load_experiment("quick").spec
+    n = len(spec.grid.cells()) * spec.experiment.trials * spec.experiment.duration
+    assert n <= 2 * 3 * 300
+    assert {p.kind for p in spec.policies} == {"cpfa", "rules", "llm"}
+    assert spec.policy("LLM-Foraging").backend == "embedded"
+
+
+def test_explicit_grid_is_the_product_in_the_papers_order():
+    text = BASE.replace("robots = [4]", "robots = [4, 8]").replace('["random"]', '["random", "clustered"]')
+    cells = parse_experiment(text).spec.grid.cells()
+    assert cells == [(4, 6.0, "random"), (8, 6.0, "random"), (4, 6.0, "clustered"), (8, 6.0, "clustered")]
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (("trials = 3", "trials = 0"), "experiment.trials"),
+        (("trials = 3", "trials = 3\nspeed = 2"), "experiment.speed"),
+        (("robots = [4]", "robots = [0]"), "grid.robots"),
+        (('distributions = ["random"]', 'distributions = ["spiral"]'), "grid.distributions"),
+        (("robots = [4]\n", ""), "grid"),
+        (('kind = "cpfa"', 'kind = "oracle"'), "policies.0"),
+        (('kind = "cpfa"', 'kind = "cpfa"\nbackend = "openai"'), "policies.0.cpfa.backend"),
+        (('kind = "cpfa"', 'kind = "llm"\nlatency = "sometimes"'), "policies.0.llm.latency"),
+        (('kind = "cpfa"', 'kind = "llm"\ntimeout = -1'), "policies.0.llm.timeout"),
+        (("duration = 60.0", 'duration = 60.0\nbaseline = "nobody"'), "baseline"),
+        (('name = "t"', 'name = "a b/c"'), "experiment.name"),
+    ],
+)
+def test_bad_experiment_files_name_the_field(edit, needle):
+    text = BASE.replace(*edit)
+    assert text != BASE
+    with pytest.raises(ConfigError) as info:
+        parse_experiment(text, "exp.toml")
+    assert needle in str(info.value) and "exp.toml" in str(info.value)
+
+
+def test_duplicate_policy_names_and_preset_with_lists_are_refused():
+    with pytest.raises(ConfigError, match="unique"):
+        parse_experiment(BASE + '\n[[policies]]\nname = "GA-CPFA"\nkind = "rules"\n')
+    with pytest.raises(ConfigError, match="not both"):
+        parse_experiment(BASE.replace("[grid]", '[grid]\npreset = "paper"'))
+
+
+def test_missing_and_binary_files_fail_clearly(tmp_path):
+    with pytest.raises(ConfigError, match="no such experiment file"):
+        load_experiment(tmp_path / "nope.toml")
+    bad = tmp_path / "bin.toml"
+    bad.write_bytes(b"\x00\xff\xfe\x00")
+    with pytest.raises(ConfigError):
+        load_experiment(bad)
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[experiment\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_experiment(broken)
+
+
+def test_relative_paths_resolve_from_the_file(tmp_path):
+    (tmp_path / "sub").mkdir()
+    path = tmp_path / "sub" / "exp.toml"
+    path.write_text(BASE.replace('kind = "cpfa"', 'kind = "cpfa"\nparams = "tuned.toml"'))
+    loaded = load_experiment(path)
+    assert loaded.resolve("tuned.toml") == tmp_path / "sub" / "tuned.toml"
