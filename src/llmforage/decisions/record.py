@@ -41,6 +41,7 @@ class DecisionRecord:
     backend: str
     model: str
     error: str | None = None  # the failure's message when fallback is set
+    cached: bool = False  # the answer came from the answer cache (no call was made)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -10,6 +10,9 @@ spec/llm-foraging.md end to end, for a batch of pending decisions:
 4. allowed-but-infeasible actions counted (the engine degrades them);
 5. the robot waits as the latency model says: ``measured`` (the call's wall-clock seconds), ``fixed:<s>``
    or ``none``; every decision is kept as a :class:`~llmforage.decisions.DecisionRecord`.
+
+With an :class:`~llmforage.llm.cache.AnswerCache` (``cache=``), a question already answered is not sent
+again: its stored answer is replayed with its recorded latency, and the record says it came from the cache.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from llmforage.decisions import (
 from llmforage.engine.codes import Action
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.llm.base import Backend, LLMRequest
+from llmforage.llm.cache import AnswerCache, answer_fingerprint
 from llmforage.llm.dispatch import CallOutcome, Dispatcher
 from llmforage.llm.pricing import cost_usd
 from llmforage.llm.registry import create_backend
@@ -110,6 +114,7 @@ class LLMPolicy:
         record: bool = True,
         prompt_version: str = SYSTEM_PROMPT_VERSION,
         max_rationale_chars: int = MAX_RATIONALE_CHARS,
+        cache: AnswerCache | None = None,
     ) -> None:
         self.latency = parse_latency(latency)
         if isinstance(backend_factory, str):
@@ -127,6 +132,7 @@ class LLMPolicy:
         self.prompt_version = prompt_version
         self.max_rationale_chars = int(max_rationale_chars)
         self.records: list[DecisionRecord] = []
+        self.cache = cache
         self._clients: dict[tuple[int, int, int], Any] = {}
         self._counter = DecisionCounter()
         self._schemas: dict[tuple[str, ...], tuple[dict[str, Any], str]] = {}
@@ -152,7 +158,7 @@ class LLMPolicy:
                 timeout=self.timeout,
             )
             jobs.append((self.client_for(observation.trial, observation.robot, observation.seed), request))
-        outcomes = self.dispatcher.run(jobs)
+        outcomes, cached = self._answers(jobs, [o.seed for o in observations])
 
         fallback = fallback_actions(batch)
         action = fallback.action.copy()
@@ -161,7 +167,7 @@ class LLMPolicy:
                 action[row] = int(outcome.action)
         wait = np.array([self.latency.wait(o.latency_s) for o in outcomes], dtype=np.float64)
         infeasible = infeasible_mask(batch, action)
-        self._count(outcomes, infeasible)
+        self._count(outcomes, infeasible, cached)
         if self.record:
             for row, (observation, index, (_, request), outcome) in enumerate(
                 zip(observations, indices, jobs, outcomes, strict=True)
@@ -176,9 +182,31 @@ class LLMPolicy:
                         bool(infeasible[row]),
                         float(wait[row]),
                         int(fallback.pheromone[row]),
+                        bool(cached[row]),
                     )
                 )
         return Actions(action=action, pheromone=fallback.pheromone.copy(), latency=wait)
+
+    def _answers(self, jobs: list, seeds: list[int]) -> tuple[list[CallOutcome], list[bool]]:
+        """Every job's outcome: from the cache where it holds the answer, else from the model."""
+        if self.cache is None:
+            return self.dispatcher.run(jobs), [False] * len(jobs)
+        keys = [self.cache.key(request) for _client, request in jobs]
+        outcomes: list[CallOutcome | None] = [self.cache.get(k) for k in keys]
+        cached = [o is not None for o in outcomes]
+        ask = [i for i, o in enumerate(outcomes) if o is None]
+        for i, outcome in zip(ask, self.dispatcher.run([jobs[i] for i in ask]), strict=True):
+            outcomes[i] = outcome
+            self.cache.put(keys[i], seeds[i], outcome)
+        self._cached += sum(cached)
+        return [o for o in outcomes if o is not None], cached
+
+    def fingerprint(self) -> str:
+        """What determines this policy's answers (the key prefix of its cached answers)."""
+        describe = (
+            self.backend.describe() if hasattr(self.backend, "describe") else {"backend": self.backend_name}
+        )
+        return answer_fingerprint(describe, self.prompt_version, self.max_rationale_chars)
 
     # -- robots' clients -------------------------------------------------------------------------------
     def client_for(self, trial: int, robot: int, seed: int) -> Any:
@@ -218,15 +246,17 @@ class LLMPolicy:
         self._latencies: list[float] = []
         self._tokens_in = 0
         self._tokens_out = 0
+        self._cached = 0
 
-    def _count(self, outcomes: list[CallOutcome], infeasible: np.ndarray) -> None:
-        self._calls += sum(o.attempts for o in outcomes)
-        for outcome in outcomes:
+    def _count(self, outcomes: list[CallOutcome], infeasible: np.ndarray, cached: list[bool]) -> None:
+        for outcome, hit in zip(outcomes, cached, strict=True):
             if outcome.reason is not None:
                 self._fallbacks[outcome.reason.value] += 1
             self._latencies.append(outcome.latency_s)
-            self._tokens_in += outcome.tokens_in
-            self._tokens_out += outcome.tokens_out
+            if not hit:  # a cached answer cost nothing this time
+                self._calls += outcome.attempts
+                self._tokens_in += outcome.tokens_in
+                self._tokens_out += outcome.tokens_out
         self._infeasible += int(infeasible.sum())
 
     def metrics(self) -> dict[str, Any]:
@@ -249,6 +279,7 @@ class LLMPolicy:
             "cost_usd": cost_usd(self.prices, self._tokens_in, self._tokens_out),
             "latency_model": str(self.latency),
             "prompt_version": self.prompt_version,
+            "cached_answers": self._cached,
         }
 
     # -- helpers ---------------------------------------------------------------------------------------
@@ -268,6 +299,7 @@ class LLMPolicy:
         infeasible: bool,
         wait: float,
         pheromone: int,
+        cached: bool,
     ) -> DecisionRecord:
         return DecisionRecord(
             trial=observation.trial,
@@ -292,4 +324,5 @@ class LLMPolicy:
             backend=self.backend_name,
             model=self.model,
             error=outcome.error,
+            cached=cached,
         )
