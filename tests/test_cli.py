@@ -181,3 +181,87 @@ def test_tune_rejects_bad_settings():
     res = invoke("tune", "--population", "1")
     assert res.exit_code == 2
     assert "population" in res.stderr
+
+
+# --- sweep, report, export ------------------------------------------------------------------------------
+
+SWEEP = """
+[experiment]
+name = "cli"
+trials = 2
+duration = 60.0
+
+[grid]
+robots = [4]
+arenas = [6.0]
+distributions = ["random", "clustered"]
+
+[[policies]]
+name = "GA-CPFA"
+kind = "cpfa"
+
+[[policies]]
+name = "rules"
+kind = "rules"
+"""
+
+
+def test_sweep_report_export_end_to_end(tmp_path):
+    exp = tmp_path / "exp.toml"
+    exp.write_text(SWEEP)
+    store = tmp_path / "runs" / "cli.sqlite"
+    res = invoke("sweep", str(exp), "--store", str(store), "--executor", "inline", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["trials"] == 8 and summary["trials_failed"] == 0 and summary["new_store"]
+    again = json.loads(
+        invoke("sweep", str(exp), "--store", str(store), "--executor", "inline", "--json").stdout
+    )
+    assert again["tasks_skipped"] == again["tasks"] == 4
+    rep = invoke("report", str(store), "--out", str(tmp_path / "rep"), "--json")
+    assert rep.exit_code == 0, rep.output
+    files = json.loads(rep.stdout)["files"]
+    assert {"boxplot", "curves", "cells", "totals", "team_size", "report"} <= set(files)
+    assert all((tmp_path / "rep" / f).exists() for f in ("report.md", "boxplot.png", "cells.csv"))
+    exp_out = invoke("export", str(store), "--out", str(tmp_path / "pq"))
+    assert exp_out.exit_code == 0, exp_out.output
+    import pyarrow.parquet as pq
+
+    trials = pq.read_table(tmp_path / "pq" / "trials.parquet")
+    assert trials.num_rows == 8 and "deposited" in trials.column_names
+    assert pq.read_table(tmp_path / "pq" / "cells.parquet").num_rows == 2
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["sweep", "{dir}/nope.toml"], "no such experiment file"),
+        (["sweep", "{exp}", "--executor", "gpu"], "--executor"),
+        (["sweep", "{exp}", "--workers", "0"], "--workers"),
+        (["sweep", "{bad}"], "experiment.speed"),
+        (["report", "{dir}/none.sqlite"], "no such results store"),
+        (["export", "{dir}/none.sqlite"], "no such results store"),
+    ],
+)
+def test_sweep_report_export_bad_input_exit_2_and_write_nothing(tmp_path, args, needle):
+    exp = tmp_path / "exp.toml"
+    exp.write_text(SWEEP)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SWEEP.replace("trials = 2", "trials = 2\nspeed = 3"))
+    before = set(tmp_path.rglob("*"))
+    argv = [a.format(dir=tmp_path, exp=exp, bad=bad) for a in args]
+    res = invoke(*argv, "--store", str(tmp_path / "s.sqlite")) if argv[0] == "sweep" else invoke(*argv)
+    assert res.exit_code == 2, res.output
+    assert needle in res.output
+    assert set(tmp_path.rglob("*")) == before
+
+
+def test_sweep_refuses_a_store_of_another_experiment(tmp_path):
+    exp = tmp_path / "exp.toml"
+    exp.write_text(SWEEP)
+    store = tmp_path / "s.sqlite"
+    assert invoke("sweep", str(exp), "--store", str(store), "--executor", "inline").exit_code == 0
+    exp.write_text(SWEEP.replace("duration = 60.0", "duration = 30.0"))
+    res = invoke("sweep", str(exp), "--store", str(store), "--executor", "inline")
+    assert res.exit_code == 2 and "--new" in res.output
+    assert invoke("sweep", str(exp), "--store", str(store), "--executor", "inline", "--new").exit_code == 0

@@ -22,6 +22,7 @@ from rich.table import Table
 from llmforage import __version__
 from llmforage.config import (
     DISTRIBUTIONS,
+    SHIPPED_PARAMS,
     ConfigError,
     SimConfig,
     format_validation_error,
@@ -40,7 +41,7 @@ app = typer.Typer(
 out = Console()
 err = Console(stderr=True, soft_wrap=True)
 
-DEFAULT_PARAMS = Path(__file__).parent / "data" / "ga_cpfa_paper.toml"
+DEFAULT_PARAMS = SHIPPED_PARAMS
 
 
 class UsageError(ValueError):
@@ -48,7 +49,15 @@ class UsageError(ValueError):
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    errors: list[type[BaseException]] = [ConfigError, LayoutError, UsageError, ValidationError]
+    from llmforage.experiments.store import StoreMismatchError
+
+    errors: list[type[BaseException]] = [
+        ConfigError,
+        LayoutError,
+        UsageError,
+        ValidationError,
+        StoreMismatchError,
+    ]
     try:
         from llmforage.llm.base import BackendConfigError
 
@@ -525,6 +534,150 @@ def tune(
             out.print(f"  {name} = {value:.6g}")
         out.print(cost_comparison(settings, result.wall_time_s).format())
         out.print(f"parameters: {params_path}\nfitness plot: {plot_path}")
+
+    guarded(body)
+
+
+@app.command()
+def sweep(
+    experiment: Annotated[str, typer.Argument(help="experiment TOML file, or a preset: paper, quick")],
+    store: Annotated[Path | None, typer.Option(help="results store (default: runs/<name>.sqlite)")] = None,
+    executor: Annotated[str, typer.Option(help="process (default), inline or ray")] = "process",
+    workers: Annotated[
+        int | None, typer.Option(help="worker processes / Ray CPUs (default: all cores)")
+    ] = None,
+    ray_address: Annotated[
+        str | None, typer.Option(help="Ray cluster address (ray://host:10001 or auto); default: local")
+    ] = None,
+    new: Annotated[
+        bool, typer.Option("--new", help="start a new store (the old one is kept beside it)")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as one JSON object")] = False,
+) -> None:
+    """Run an experiment's grid under all its policies into a results store; run again to resume."""
+
+    def body() -> None:
+        from dataclasses import asdict
+
+        from llmforage.config.experiment import load_experiment
+        from llmforage.experiments.executors import EXECUTORS, make_executor
+        from llmforage.experiments.sweep import plan_check, run_sweep
+
+        if executor not in EXECUTORS:
+            raise UsageError(f"--executor = {executor!r}; allowed: {', '.join(EXECUTORS)}")
+        if workers is not None and not 1 <= workers <= 4096:
+            raise UsageError(f"--workers = {workers}; allowed [1, 4096]")
+        loaded = load_experiment(experiment)
+        plan_check(loaded)
+        path = store or Path("runs") / f"{loaded.spec.experiment.name}.sqlite"
+        runner_ = make_executor(executor, workers, ray_address)
+        try:
+            with sweep_progress(not as_json) as (bar, task):
+
+                def report(done: int, total: int, failed: int) -> None:
+                    bar.update(task, completed=done, total=total, failed=failed)
+
+                summary = run_sweep(loaded, path, runner_, new=new, progress=report)
+        finally:
+            runner_.close()
+        if as_json:
+            sys.stdout.write(json.dumps(asdict(summary)) + "\n")
+            return
+        out.print(
+            f"{summary.trials - summary.trials_failed} of {summary.trials} trials in {summary.store} "
+            f"({summary.trials_done_before} already there, {summary.tasks_skipped} of {summary.tasks} tasks "
+            f"skipped, {summary.trials_failed} trials failed); {summary.wall_s:.1f} s",
+            highlight=False,
+        )
+        if summary.trials_failed:
+            out.print("failed tasks keep their error in the store's tasks table; run again to retry them")
+        out.print(f"next: llmforage report {summary.store} --out report/", highlight=False, markup=False)
+
+    guarded(body)
+
+
+def sweep_progress(enabled: bool):
+    """A progress bar of trials: done / total, rate, ETA, failures."""
+    from contextlib import contextmanager
+
+    from rich.progress import MofNCompleteColumn
+
+    @contextmanager
+    def bar():
+        progress = Progress(
+            TextColumn("[bold]sweep"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("trials · {task.fields[failed]} failed"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=err,
+            transient=True,
+            disable=not enabled,
+        )
+        with progress:
+            yield progress, progress.add_task("sweep", total=None, failed=0)
+
+    return bar()
+
+
+@app.command()
+def report(
+    store: Annotated[Path, typer.Argument(help="a results store (llmforage sweep)")],
+    out_dir: Annotated[Path, typer.Option("--out", help="folder for report.md, PNG and CSV")] = Path(
+        "report"
+    ),
+    baseline: Annotated[
+        str | None, typer.Option(help="policy to compare with (default: the experiment's)")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the headline numbers as JSON")] = False,
+) -> None:
+    """The paper's figure and tables from a results store, with tests and saturation measures."""
+
+    def body() -> None:
+        from llmforage.viz.report import write_report
+
+        if not store.is_file():
+            raise UsageError(f"{store}: no such results store")
+        try:
+            result = write_report(store, out_dir, baseline=baseline)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from exc
+        if as_json:
+            sys.stdout.write(json.dumps(result, default=str) + "\n")
+            return
+        for t in result["totals"]:
+            if t["scope"] == "all":
+                rel = t["mean_rel_improvement"]
+                out.print(
+                    f"{t['policy']} vs {t['baseline']}: wins {t['wins']} of {t['cells']} cells, "
+                    f"mean relative improvement {'n/a' if rel is None else f'{100 * rel:+.1f}%'}, mean gain "
+                    f"{t['mean_gain']:+.1f}",
+                    highlight=False,
+                    markup=False,
+                )
+        for name, path in result["files"].items():
+            out.print(f"{name}: {path}", highlight=False, markup=False)
+
+    guarded(body)
+
+
+@app.command()
+def export(
+    store: Annotated[Path, typer.Argument(help="a results store (llmforage sweep)")],
+    out_dir: Annotated[Path, typer.Option("--out", help="folder for one Parquet file per table")] = Path(
+        "export"
+    ),
+) -> None:
+    """Write every table of a results store as Parquet."""
+
+    def body() -> None:
+        from llmforage.experiments.export import export_parquet
+
+        if not store.is_file():
+            raise UsageError(f"{store}: no such results store")
+        for name, path in export_parquet(store, out_dir).items():
+            out.print(f"{name}: {path}", highlight=False, markup=False)
 
     guarded(body)
 

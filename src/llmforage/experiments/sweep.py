@@ -1,0 +1,245 @@
+"""A sweep: every cell of an experiment's grid under every policy, on the same seed list, into one results
+store, resumable (issue "The paper's experiment in one command"; spec/llm-foraging.md, protocol).
+
+    loaded = load_experiment("paper")
+    summary = run_sweep(loaded, "runs/paper.sqlite", make_executor("process"))
+
+The coordinator plans the tasks (a batch of trials of one cell and policy), skips every trial the store
+already holds, hands the rest to the executor and writes each finished task in one transaction.  Killed at
+any moment and run again, it ends with exactly the trials of an uninterrupted run: nothing lost, nothing
+duplicated, the same numbers.  A store made by another experiment file or engine is refused unless a new
+store is asked for (the old one is kept beside it, and its cached LLM answers are carried over).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sqlite3
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from llmforage import __version__
+from llmforage.config import (
+    SHIPPED_PARAMS,
+    ArenaConfig,
+    ConfigError,
+    CPFAParams,
+    ResourceConfig,
+    SimConfig,
+    TrialConfig,
+    load_params,
+)
+from llmforage.config.experiment import LoadedExperiment
+from llmforage.engine.jit import kernel_source_hash
+from llmforage.experiments.executors import Executor
+from llmforage.experiments.store import ResultsStore
+from llmforage.experiments.tasks import Task
+
+Progress = Callable[[int, int, int], None]  # (trials done, trials in the sweep, trials failed)
+
+
+@dataclass(frozen=True)
+class Cell:
+    index: int
+    config: SimConfig  # without a policy's parameters
+
+    @property
+    def label(self) -> str:
+        return self.config.label()
+
+
+@dataclass
+class SweepSummary:
+    store: str
+    new_store: bool
+    tasks: int
+    tasks_skipped: int
+    tasks_failed: int
+    trials: int
+    trials_done_before: int
+    trials_failed: int
+    answers_imported: int
+    wall_s: float
+
+
+def experiment_cells(loaded: LoadedExperiment) -> list[Cell]:
+    exp = loaded.spec.experiment
+    cells = []
+    for index, (robots, arena, distribution) in enumerate(loaded.spec.grid.cells()):
+        config = SimConfig(
+            robot=exp.robot,
+            controller=exp.controller,
+            arena=ArenaConfig(size=arena),
+            resources=ResourceConfig(count=loaded.spec.grid.resources_for(arena), distribution=distribution),
+            trial=TrialConfig(robots=robots, duration=exp.duration, tick=exp.tick),
+        )
+        cells.append(Cell(index, config))
+    return cells
+
+
+def policy_params(loaded: LoadedExperiment, spec, cell: Cell) -> CPFAParams:
+    """The CPFA parameters a policy runs a cell with (LLM-Foraging shares its baseline's)."""
+    if spec.kind == "cpfa-per-config":
+        path = loaded.resolve(spec.params_dir) / f"{cell.label}.toml"
+        if not path.is_file():
+            raise ConfigError(
+                f"policy {spec.name!r}: no tuned parameters for cell {cell.label} ({path}); "
+                "make them with `llmforage tune --per-config`"
+            )
+        return load_params(path)
+    if spec.params == "shipped":
+        return load_params(SHIPPED_PARAMS)
+    if spec.params == "cpfa-example":
+        return CPFAParams()
+    return load_params(loaded.resolve(spec.params))
+
+
+def experiment_meta(loaded: LoadedExperiment) -> dict[str, str]:
+    exp = loaded.spec.experiment
+    return {
+        "experiment": exp.name,
+        "experiment_toml": loaded.text,
+        "experiment_sha256": loaded.sha256,
+        "package_version": __version__,
+        "engine": kernel_source_hash(),
+        "controller": exp.controller,
+        "robot": exp.robot,
+        "baseline": loaded.spec.baseline,
+    }
+
+
+def plan_check(loaded: LoadedExperiment) -> None:
+    """Fail before any work on what a sweep would only find later: a parameter file that does not load,
+    a cell that cannot be laid out."""
+    from llmforage.engine.sim import Simulation
+
+    for cell in experiment_cells(loaded):
+        for spec in loaded.spec.policies:
+            policy_params(loaded, spec, cell)
+        Simulation(cell.config, [loaded.spec.experiment.base_seed])
+
+
+def _task_file(task_id: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", task_id) + ".jsonl"
+
+
+def plan(loaded: LoadedExperiment, store: ResultsStore, journal_dir: Path) -> tuple[list[Task], int, int]:
+    """The tasks still to run, and how many tasks and trials were already done."""
+    exp = loaded.spec.experiment
+    seeds = loaded.spec.seeds
+    batch = exp.batch or len(seeds)
+    finished = store.finished()
+    tasks: list[Task] = []
+    skipped = done_before = 0
+    for cell in experiment_cells(loaded):
+        for spec in loaded.spec.policies:
+            config = cell.config.model_copy(update={"params": policy_params(loaded, spec, cell)})
+            for start in range(0, len(seeds), batch):
+                chunk = tuple(seeds[start : start + batch])
+                done = sum((cell.index, spec.name, s) in finished for s in chunk)
+                done_before += done
+                if done == len(chunk):
+                    skipped += 1
+                    continue
+                task_id = f"{cell.index}:{spec.name}:{chunk[0]}"
+                llm = spec.kind == "llm"
+                tasks.append(
+                    Task(
+                        task=task_id,
+                        cell=cell.index,
+                        policy=spec.name,
+                        policy_spec=spec.model_dump(mode="json"),
+                        config_json=config.model_dump_json(),
+                        seeds=chunk,
+                        cached_answers=store.cached_answers(chunk) if llm else {},
+                        journal=str(journal_dir / _task_file(task_id)) if llm else None,
+                    )
+                )
+    return tasks, skipped, done_before
+
+
+def _set_aside(path: Path) -> Path:
+    """Move an old store (checkpointed, with its WAL folded in) out of the way; returns where it went."""
+    db = sqlite3.connect(path)
+    try:
+        db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    finally:
+        db.close()
+    aside = path.with_name(f"{path.name}.old-{time.strftime('%Y%m%d-%H%M%S')}")
+    shutil.move(path, aside)
+    for suffix in ("-wal", "-shm"):
+        side = path.with_name(path.name + suffix)
+        if side.exists():
+            side.unlink()
+    return aside
+
+
+def run_sweep(
+    loaded: LoadedExperiment,
+    store_path: str | Path,
+    executor: Executor,
+    *,
+    new: bool = False,
+    progress: Progress | None = None,
+) -> SweepSummary:
+    started = time.perf_counter()
+    store_path = Path(store_path)
+    old: Path | None = None
+    if new and store_path.exists():
+        old = _set_aside(store_path)
+    cells = experiment_cells(loaded)
+    with ResultsStore(store_path) as store:
+        created = store.bind(
+            experiment_meta(loaded),
+            [
+                {
+                    "cell": c.index,
+                    "label": c.label,
+                    "robots": c.config.trial.robots,
+                    "arena": c.config.arena.size,
+                    "distribution": c.config.resources.distribution,
+                    "resources": c.config.resources.count,
+                    "config_json": c.config.model_dump_json(),
+                }
+                for c in cells
+            ],
+        )
+        if old is not None:
+            store.copy_cache_from(old)
+        journal_dir = store_path.with_name(store_path.name + ".journal")
+        imported = store.import_journals(journal_dir)
+        journal_dir.mkdir(parents=True, exist_ok=True)
+        tasks, skipped, done_before = plan(loaded, store, journal_dir)
+        total = len(cells) * len(loaded.spec.policies) * len(loaded.spec.seeds)
+        done, failed, tasks_failed = done_before, 0, 0
+        if progress is not None:
+            progress(done, total, failed)
+        for result in executor.run(tasks):
+            store.write_task(result)
+            journal = journal_dir / _task_file(result.task)
+            if journal.exists():
+                journal.unlink()
+            if result.status == "ok":
+                done += len(result.seeds)
+            else:
+                failed += len(result.seeds)
+                tasks_failed += 1
+            if progress is not None:
+                progress(done, total, failed)
+        if journal_dir.is_dir() and not any(journal_dir.iterdir()):
+            journal_dir.rmdir()
+    return SweepSummary(
+        store=str(store_path),
+        new_store=created,
+        tasks=len(tasks) + skipped,
+        tasks_skipped=skipped,
+        tasks_failed=tasks_failed,
+        trials=total,
+        trials_done_before=done_before,
+        trials_failed=failed,
+        answers_imported=imported,
+        wall_s=time.perf_counter() - started,
+    )

@@ -1,0 +1,197 @@
+"""The sweep report (viz.report): every number it prints is recomputed here independently, straight from the
+store's SQL tables with this file's own arithmetic (no call into llmforage's statistics)."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import sqlite3
+import statistics
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from llmforage.config.experiment import parse_experiment
+from llmforage.experiments.executors import make_executor
+from llmforage.experiments.sweep import run_sweep
+from llmforage.viz.report import write_report
+
+EXPERIMENT = """
+[experiment]
+name = "rep"
+trials = 4
+duration = 150.0
+base_seed = 11
+baseline = "GA-CPFA"
+
+[grid]
+robots = [4, 6]
+arenas = [6.0]
+distributions = ["clustered", "random"]
+
+[[policies]]
+name = "GA-CPFA"
+kind = "cpfa"
+
+[[policies]]
+name = "rules"
+kind = "rules"
+"""
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    loaded = parse_experiment(EXPERIMENT, "rep.toml", str(tmp))
+    store = tmp / "rep.sqlite"
+    run_sweep(loaded, store, make_executor("inline"))
+    result = write_report(store, tmp / "out")
+    return store, tmp / "out", result
+
+
+def _raw(store: Path) -> dict:
+    """(label, policy) -> {seed: (deposited, deposit times, items, duration)}, read with plain SQL."""
+    db = sqlite3.connect(store)
+    rows = db.execute(
+        "SELECT c.label, t.policy, t.seed, t.deposited, t.deposit_times, c.resources, t.duration, c.robots, "
+        "c.arena, c.distribution FROM trials t JOIN cells c USING (cell) WHERE t.status = 'ok'"
+    ).fetchall()
+    out: dict = {}
+    for label, policy, seed, dep, times, items, duration, robots, arena, dist in rows:
+        out.setdefault(
+            (label, policy), {"robots": robots, "arena": arena, "distribution": dist, "trials": {}}
+        )
+        out[(label, policy)]["trials"][seed] = (dep, json.loads(times), items, duration)
+    return out
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def _u(x: list[float], y: list[float]) -> float:
+    return sum((a > b) + 0.5 * (a == b) for a in x for b in y)
+
+
+def _exact_p(x: list[float], y: list[float]) -> float:
+    pooled = x + y
+    n1 = len(x)
+    centre = len(x) * len(y) / 2
+    observed = abs(_u(x, y) - centre)
+    extreme = total = 0
+    for idx in itertools.combinations(range(len(pooled)), n1):
+        a = [pooled[i] for i in idx]
+        b = [pooled[i] for i in range(len(pooled)) if i not in idx]
+        total += 1
+        extreme += abs(_u(a, b) - centre) >= observed - 1e-12
+    return extreme / total
+
+
+def _bootstrap(x: dict, y: dict) -> tuple[float, float]:
+    rng = np.random.default_rng(20250101)
+    seeds = sorted(x)
+    d = np.array([x[s] - y[s] for s in seeds], dtype=float)
+    means = d[rng.integers(0, len(d), size=(2000, len(d)))].mean(axis=1)
+    return tuple(np.percentile(means, [2.5, 97.5]))
+
+
+def test_per_cell_numbers_are_recomputed_from_the_store(report):
+    store, out, _result = report
+    raw = _raw(store)
+    cells = {(r["distribution"], r["robots"], r["policy"]): r for r in _csv(out / "cells.csv")}
+    assert len(cells) == 8
+    for (label, policy), entry in raw.items():
+        row = cells[(entry["distribution"], str(entry["robots"]), policy)]
+        deposits = [v[0] for v in entry["trials"].values()]
+        base = {s: v[0] for s, v in raw[(label, "GA-CPFA")]["trials"].items()}
+        mean, base_mean = statistics.fmean(deposits), statistics.fmean(base.values())
+        assert float(row["mean"]) == pytest.approx(mean)
+        assert float(row["sd"]) == pytest.approx(statistics.stdev(deposits))
+        items = next(iter(entry["trials"].values()))[2]
+        assert float(row["fraction_collected"]) == pytest.approx(mean / items)
+        # times to 50 % / 90 % of the items: the k-th deposit, over the trials that got there
+        for frac, key in ((0.5, "t50"), (0.9, "t90")):
+            k = math.ceil(frac * items)
+            reached = [v[1][k - 1] for v in entry["trials"].values() if len(v[1]) >= k]
+            assert int(row[f"{key}_reached"]) == len(reached)
+            if reached:
+                assert float(row[f"{key}_s"]) == pytest.approx(statistics.fmean(reached))
+            else:
+                assert row[f"{key}_s"] == ""
+        auc = statistics.fmean(sum(v[3] - t for t in v[1]) / (v[2] * v[3]) for v in entry["trials"].values())
+        assert float(row["auc"]) == pytest.approx(auc)
+        if policy == "GA-CPFA":
+            assert row["u"] == "" and row["gain"] == ""
+            continue
+        assert float(row["gain"]) == pytest.approx(mean - base_mean)
+        assert float(row["rel_improvement"]) == pytest.approx((mean - base_mean) / base_mean)
+        assert row["beats_baseline"] == str(mean > base_mean)
+        mine = {s: v[0] for s, v in entry["trials"].items()}
+        u = _u(list(mine.values()), list(base.values()))
+        assert float(row["u"]) == pytest.approx(u)
+        assert float(row["effect_size"]) == pytest.approx(2 * u / (len(mine) * len(base)) - 1)
+        p = float(row["p_value"])
+        values = list(mine.values()) + list(base.values())
+        if len(set(values)) == len(values):
+            assert p == pytest.approx(_exact_p(list(mine.values()), list(base.values())))
+        else:
+            assert 0 < p <= 1
+        lo, hi = _bootstrap(mine, base)
+        assert float(row["diff_ci_low"]) == pytest.approx(lo) and float(row["diff_ci_high"]) == pytest.approx(
+            hi
+        )
+        assert row["paired"] == "True"
+
+
+def test_headline_and_team_size_check_are_recomputed(report):
+    store, out, _result = report
+    raw = _raw(store)
+    labels = sorted({label for label, _ in raw})
+    gains, rels = [], []
+    for label in labels:
+        mean = statistics.fmean(v[0] for v in raw[(label, "rules")]["trials"].values())
+        base = statistics.fmean(v[0] for v in raw[(label, "GA-CPFA")]["trials"].values())
+        gains.append(mean - base)
+        rels.append((mean - base) / base)
+    total = next(t for t in _csv(out / "totals.csv") if t["scope"] == "all")
+    assert int(total["cells"]) == 4
+    assert int(total["wins"]) == sum(g > 0 for g in gains) and int(total["losses"]) == sum(
+        g < 0 for g in gains
+    )
+    assert float(total["mean_gain"]) == pytest.approx(statistics.fmean(gains))
+    assert float(total["mean_rel_improvement"]) == pytest.approx(statistics.fmean(rels))
+    text = (out / "report.md").read_text()
+    assert f"wins {int(total['wins'])} of 4" in text
+    assert f"{100 * statistics.fmean(rels):+.1f}%" in text
+    # team size: 4 -> 6 robots per (policy, distribution, arena)
+    team = {(t["policy"], t["distribution"]): t for t in _csv(out / "team_size.csv")}
+    for policy in ("GA-CPFA", "rules"):
+        for dist in ("clustered", "random"):
+            means = [
+                statistics.fmean(v[0] for v in entry["trials"].values())
+                for (_label, p), entry in sorted(raw.items(), key=lambda kv: kv[1]["robots"])
+                if p == policy and entry["distribution"] == dist
+            ]
+            assert team[(policy, dist)]["rising"] == str(means[1] > means[0])
+
+
+def test_report_figures_are_real_pictures(report):
+    _store, out, result = report
+    for name in ("boxplot", "curves"):
+        img = Image.open(result["files"][name])
+        assert img.size[0] > 400 and img.size[1] > 200
+        assert len(np.unique(np.asarray(img.convert("L")))) > 10
+    assert (out / "report.md").read_text().count("|") > 50
+
+
+def test_report_of_a_missing_or_empty_store_fails_clearly(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        write_report(tmp_path / "none.sqlite", tmp_path / "out")
+    sqlite3.connect(tmp_path / "empty.sqlite").close()
+    with pytest.raises(ValueError, match="not an llmforage results store"):
+        write_report(tmp_path / "empty.sqlite", tmp_path / "out")
