@@ -89,7 +89,7 @@ def test_observation_has_every_paper_field_from_its_own_row():
     }
     assert first.position.x == 1.23456  # the observation keeps exact values; only the prompt rounds
 
-    assert second.robot_id == "tb3_4" and second.seed == 99
+    assert second.robot_id == "tb0_4" and second.seed == 99  # its trial's place in the batch is not in it
     assert second.current_state is RobotState.SEARCHING
     body = second.prompt_dict()
     assert body["allowed_actions"] == ["CONTINUE_SEARCH", "RETURN_FOR_INFO"]

@@ -74,9 +74,7 @@ def mixed_rows(n: int) -> list[dict]:
 def test_each_injected_fault_is_one_fallback_of_its_reason(kind, server):
     rows = mixed_rows(14)
     faults = [FAULTS[i % len(FAULTS)] for i in range(len(rows))]  # every fault twice
-    server.plan = FaultPlan(
-        by_robot={f"tb{r['trial']}_{r['robot']}": f for r, f in zip(rows, faults, strict=True)}
-    )
+    server.plan = FaultPlan(by_robot={f"tb0_{r['robot']}": f for r, f in zip(rows, faults, strict=True)})
     batch = synthetic_batch(rows, uniforms=np.random.default_rng(0).uniform(size=(len(rows), 3)))
     with LLMPolicy(make_backend(kind, server), timeout=TIMEOUT) as policy:
         actions = policy.decide(batch)

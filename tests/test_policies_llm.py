@@ -67,9 +67,10 @@ def test_every_robot_has_its_own_client_and_sees_only_its_own_state():
         assert len({id(c.sdk_client) for c in objects}) == 8  # own SDK session ...
         assert len({id(c.sdk_client._client) for c in objects}) == 8  # ... and own HTTP connection pool
         assert len({id(c.history) for c in objects}) == 8
-        for (seed, trial, robot), client in clients.items():
-            me = f"tb{trial}_{robot}"
-            assert client.robot_id == me and seed == 100 + trial
+        for (seed, robot), client in clients.items():
+            trial = seed - 100
+            me = f"tb0_{robot}"  # a robot's name carries no batch position (robot 0 is the paper's tb0_0)
+            assert client.robot_id == me and trial in (0, 1)
             assert len(client.history) == 3
             for prompt, _answer in client.history:
                 observation = json.loads(prompt)
@@ -78,10 +79,12 @@ def test_every_robot_has_its_own_client_and_sees_only_its_own_state():
                     "x": round(trial + robot / 10, 2),
                     "y": round(-robot / 10, 2),
                 }
-            # What actually went over the wire for this robot carries its state and nobody else's.
+            # What went over the wire under this name: this robot's state in each of the two trials, and
+            # no other robot's.
             received = server.received(me)
-            assert len(received) == 3
-            others = {f"tb{t}_{r}" for t in range(2) for r in range(4)} - {me}
+            assert len(received) == 6
+            assert {r["position"]["y"] for r in received} == {round(-robot / 10, 2)}
+            others = {f"tb0_{r}" for r in range(4)} - {me}
             for request in (r["body"] for r in server.requests if r["robot_id"] == me):
                 text = json.dumps(request)
                 assert not any(f'"{other}"' in text for other in others)
@@ -204,10 +207,10 @@ def test_reset_starts_a_new_run():
     backend = FixedAnswerBackend()
     with LLMPolicy(backend) as policy:
         policy.decide(synthetic_batch([{"time": 5.0}]))
-        first = policy.clients[(7, 0, 0)]
+        first = policy.clients[(7, 0)]
         policy.reset()
         policy.decide(synthetic_batch([{"time": 5.0}]))
-        assert policy.clients[(7, 0, 0)] is not first
+        assert policy.clients[(7, 0)] is not first
         assert [r.decision_index for r in policy.records] == [0, 0]
 
 

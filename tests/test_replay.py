@@ -30,7 +30,7 @@ def batches() -> list:
             [
                 {
                     "trial": t,
-                    "robot": r,
+                    "robot": r + 3 * t,  # distinct names across the two trials, for the fault plan
                     "seeds": 10 + t,
                     "time": 20.0 * step + r,
                     "event": events[(r + step) % 3],
@@ -53,7 +53,7 @@ def assert_same_actions(a, b):
 
 
 def test_replay_repeats_every_answer_latency_included(tmp_path):
-    plan = FaultPlan(by_robot={"tb0_1": ["http500", "good", "malformed"], "tb1_2": "not_allowed"})
+    plan = FaultPlan(by_robot={"tb0_1": ["http500", "good", "malformed"], "tb0_5": "not_allowed"})
     with LoopbackLLMServer(plan) as server, recorded_policy(server) as policy:
         recorded = [policy.decide(batch) for batch in batches()]
         records = policy.records

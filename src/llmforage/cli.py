@@ -313,7 +313,9 @@ def run(
     ] = None,
     model: Annotated[str | None, typer.Option(help="LLM model name or GGUF path")] = None,
     base_url: Annotated[str | None, typer.Option(help="base URL of an OpenAI-compatible server")] = None,
-    latency: Annotated[str, typer.Option(help="measured, fixed:<seconds> or none")] = "measured",
+    latency: Annotated[
+        str, typer.Option(help="fixed:<seconds> (default fixed:6.6, the paper's mean), measured or none")
+    ] = "fixed:6.6",
     timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s")] = 30.0,
     concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls")] = None,
     replay: Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")] = None,

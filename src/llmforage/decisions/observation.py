@@ -22,9 +22,10 @@ from llmforage.engine.requests import DecisionBatch
 PROMPT_DECIMALS = 2
 
 
-def robot_id(trial: int, robot: int) -> str:
-    """The paper's robot name, ``tb{trial}_{robot}`` (TurtleBot ``robot`` of trial ``trial``)."""
-    return f"tb{trial}_{robot}"
+def robot_id(robot: int) -> str:
+    """The paper's robot name, ``tb0_{robot}`` (its prompt example is robot ``tb0_0``).  A trial's place in
+    its batch never enters a prompt, so a trial asks the same questions alone or among others."""
+    return f"tb0_{robot}"
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -149,7 +150,7 @@ def observations_from_batch(batch: DecisionBatch) -> list[Observation]:
         has_strongest = count > 0 and strongest_x is not None
         observations.append(
             Observation(
-                robot_id=robot_id(c["trial"], c["robot"]),
+                robot_id=robot_id(c["robot"]),
                 trial=c["trial"],
                 robot=c["robot"],
                 seed=c["seeds"],

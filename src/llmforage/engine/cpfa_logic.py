@@ -153,6 +153,7 @@ def request(rob, rng, tr, b, r, event, t, ev, ev_n, log):
     rob.pend_event = event
     rob.pend_act = -1
     rob.wait_until = 1e300
+    rob.rel_known = 0
     rob.req_t = t
     rob.u[0] = uniform(rng, b, r)
     rob.u[1] = uniform(rng, b, r)
@@ -244,8 +245,10 @@ def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
 
 
 @njit(cache=True)
-def apply_actions(robots, rng, trials, c, pher, rows, robot_idx, actions, slots, release, now, ev, ev_n, log):
-    """Give each (trial, robot) its action; one whose release time has come acts at once."""
+def apply_actions(robots, rng, trials, c, pher, rows, robot_idx, actions, slots, release, now, execute_due,
+                  ev, ev_n, log):  # fmt: skip
+    """Give each (trial, robot) its action; one whose release time has come acts at once (when
+    ``execute_due``; else at its trial's next logic, which has not run yet for this tick)."""
     for k in range(rows.shape[0]):
         b = rows[k]
         r = robot_idx[k]
@@ -253,8 +256,9 @@ def apply_actions(robots, rng, trials, c, pher, rows, robot_idx, actions, slots,
         rob.pend_act = actions[k]
         rob.pend_pher = slots[k]
         rob.req = REQ_NONE
+        rob.rel_known = 0
         rob.wait_until = release[k]
-        if release[k] <= now[k] + 1e-9:
+        if execute_due and release[k] <= now[k] + 1e-9:
             execute_action(rob, rng, trials[b], c, pher, b, r, now[k], ev, ev_n, log)
 
 

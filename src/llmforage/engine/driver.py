@@ -4,7 +4,9 @@ loop"; engine.sim is the Python side).
 One engine tick of trial b at time t = tick * dt:
 
 1. the controller's decision logic at t (checks every 0.5 s); if it raised decision requests, the trial
-   pauses here and returns them, and resumes after the policy's answers with the rest of the tick;
+   pauses here and returns them, and resumes after the policy's answers with the rest of the tick (a
+   trial whose robot's release time has come before its answer, with a pipelined policy, pauses before
+   this logic until the answer is there);
 2. the reference controller senses and avoids (every robot, from the poses at t);
 3. every robot moves through [t, t + dt) (the reference controller event by event inside the tick),
    bodies are kept apart, the tick's frame is recorded.
@@ -26,6 +28,7 @@ from llmforage.engine.state import (
     DEPARTING,
     NEVER,
     REFERENCE,
+    REQ_OUT,
     TRIP_INITIAL,
     WAITING,
     WHEEL_ZERO,
@@ -75,6 +78,16 @@ def _record(fr_pose, fr_int, fr_trial, rb, tr, b, f):
 
 
 @njit(inline="always", cache=True)
+def _answer_due(rb, tr, t):
+    # A pipelined policy's robot whose release time has come while its answer is still in flight.
+    for r in range(tr.n_robots):
+        rob = rb[r]
+        if rob.state == WAITING and rob.req == REQ_OUT and rob.rel_known == 1 and t >= rob.wait_until - 1e-9:
+            return True
+    return False
+
+
+@njit(inline="always", cache=True)
 def _move_reference(rb, tr, c):
     n = tr.n_robots
     sense_and_avoid(rb, n, c, c.dt)
@@ -101,6 +114,10 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
         i = tick[b]
         t = i * dt
         if tr.logic_done == 0:
+            if _answer_due(rb, tr, t):
+                tr.awaiting = 1
+                return
+            tr.awaiting = 0
             before = tr.n_req
             check = i % c.check_every == 0
             if c.controller == REFERENCE:

@@ -241,7 +241,8 @@ class Simulation:
                 self.record_every, self.ev, self.ev_n, self.log_events,
             )  # fmt: skip
             batch = self._gather()
-            if len(batch) or np.all((self.tick >= stop) & (self.trials["logic_done"] == 1)):
+            at_stop = (self.tick >= stop) & (self.trials["logic_done"] == 1)
+            if len(batch) or np.all(at_stop | (self.trials["awaiting"] == 1)):
                 return batch
             self._grow_events()
 
@@ -293,9 +294,32 @@ class Simulation:
             check_period=self.check_every * self.dt,
         )
 
-    def apply(self, batch: DecisionBatch, actions: Actions) -> None:
+    def expect(self, batch: DecisionBatch, latency: np.ndarray) -> None:
+        """The answers to ``batch`` will come later, each robot released ``latency`` seconds after its
+        request: its trial goes on meanwhile and pauses only if a release time comes before its answer."""
+        latency = np.asarray(latency, dtype=np.float64)
+        if latency.shape != (len(batch),) or not np.all(np.isfinite(latency) & (latency > 0)):
+            raise ValueError("expect() needs one finite latency > 0 per request")
+        self.robots["wait_until"][batch.trial, batch.robot] = batch.time + latency
+        self.robots["rel_known"][batch.trial, batch.robot] = 1
+
+    @property
+    def awaiting(self) -> np.ndarray:
+        """(trial, robot) rows whose release time has come while their answer is still out."""
+        rob = self.robots
+        due = (
+            (rob["state"] == S.WAITING)
+            & (rob["req"] == S.REQ_OUT)
+            & (rob["rel_known"] == 1)
+            & (rob["wait_until"] <= (self.tick * self.dt)[:, None] + 1e-9)
+            & (self.trials["awaiting"] == 1)[:, None]
+        )
+        return np.argwhere(due)
+
+    def apply(self, batch: DecisionBatch, actions: Actions, execute_due: bool = True) -> None:
         """Carry out the policy's answers: a robot stands still for its latency, then acts (an allowed but
-        infeasible action degrades to UNINFORMED_SEARCH and is counted)."""
+        infeasible action degrades to UNINFORMED_SEARCH and is counted).  ``execute_due=False`` leaves a
+        robot whose release time has already come to its trial's next logic (a pipelined answer)."""
         if len(actions.action) != len(batch):
             raise ValueError(f"{len(actions.action)} actions for {len(batch)} requests")
         if len(batch) == 0:
@@ -318,17 +342,64 @@ class Simulation:
         apply_actions(
             self.robots, self.rng, self.trials, self.consts[0], self.pher, batch.trial, batch.robot,
             act.astype(np.int64), actions.pheromone.astype(np.int64), release, now.astype(np.float64),
-            self.ev, self.ev_n, self.log_events,
+            bool(execute_due), self.ev, self.ev_n, self.log_events,
         )  # fmt: skip
 
     def run(self, policy, progress=None) -> list[TrialResult]:
-        """The one loop with a synchronous policy; ``progress(fraction)`` is called as time advances."""
+        """The one loop; ``progress(fraction)`` is called as time advances.
+
+        A policy that can say its robots' waits before answering (``planned_latency``, e.g. an LLM with a
+        fixed latency model) and answer asynchronously (``submit``) is pipelined: the simulation goes on
+        while its answers are in flight and waits only where a robot's release time comes first.  The
+        results are those of the blocking loop, whose answers the robots would have had at the same
+        simulated times."""
+        if hasattr(policy, "submit") and hasattr(policy, "planned_latency"):
+            return self._run_pipelined(policy, progress)
         while not self.done:
             batch = self.advance()
             if len(batch):
                 self.apply(batch, policy.decide(batch))
             if progress is not None:
                 progress(float(self.tick.min()) / self.n_ticks)
+        return self.results()
+
+    def _run_pipelined(self, policy, progress=None) -> list[TrialResult]:
+        pending: list[tuple[DecisionBatch, object]] = []
+
+        def settle(block_on: set[tuple[int, int]] | None) -> None:
+            # Apply every answer that is in; with block_on, first wait for one that holds a needed row.
+            nonlocal pending
+            if block_on:
+                for batch, handle in pending:
+                    if block_on & set(zip(batch.trial.tolist(), batch.robot.tolist(), strict=True)):
+                        handle.result()
+                        break
+            still = []
+            for batch, handle in pending:
+                if handle.done():
+                    self.apply(batch, handle.result(), execute_due=False)
+                else:
+                    still.append((batch, handle))
+            pending = still
+
+        while not self.done:
+            settle(None)
+            batch = self.advance()
+            if len(batch):
+                latency = policy.planned_latency(batch)
+                if latency is None or not np.all(latency > 0):
+                    self.apply(batch, policy.decide(batch))
+                else:
+                    self.expect(batch, latency)
+                    pending.append((batch, policy.submit(batch)))
+            else:
+                due = self.awaiting
+                if len(due):
+                    settle({(int(b), int(r)) for b, r in due})
+            if progress is not None:
+                progress(float(self.tick.min()) / self.n_ticks)
+        for batch, handle in pending:  # asked at the very end: the answers are recorded, never needed
+            self.apply(batch, handle.result(), execute_due=False)
         return self.results()
 
     # --- results -------------------------------------------------------------------------------------

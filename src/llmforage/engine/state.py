@@ -94,6 +94,7 @@ ROBOT = np.dtype(
         ("pend_pher", "i8"),
         ("pend_event", "i8"),
         ("wait_until", "f8"),
+        ("rel_known", "i8"),  # wait_until is known before the answer (a pipelined, fixed-latency policy)
         ("req_t", "f8"),
         ("u", "f8", (3,)),
         # movement layer of the reference controller (engine.motion_reference)
@@ -170,6 +171,7 @@ TRIAL = np.dtype(
         ("infeasible", "i8"),
         ("n_req", "i8"),
         ("logic_done", "i8"),  # the logic of the current tick has run (a trial may pause after it)
+        ("awaiting", "i8"),  # paused before this tick's logic: a robot's release time came, not its answer
         # the seven CPFA parameters (config.models.PARAM_NAMES)
         ("p_s", "f8"),
         ("p_r", "f8"),

@@ -1,8 +1,8 @@
 """The main job (``make demo``): LLM-Foraging vs GA-CPFA vs rules on one small configuration.
 
 All three policies face the same seeds, so the same layouts (paper Sec. 5).  LLM-Foraging uses the embedded
-offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the measured latency model, and the same
-CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).  Writes a comparison
+offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the paper's fixed 6.6 s latency, and the
+same CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).  Writes a comparison
 table, the operational metrics, a box plot, the initial layout and an animation of one LLM-Foraging trial.
 """
 
@@ -63,7 +63,7 @@ def run_demo(
     runs: dict[str, RunResult] = {}
     policies: list[tuple[str, dict[str, Any]]] = [("cpfa", {}), ("rules", {})]
     if with_llm:
-        policies.insert(0, ("llm", {"backend_factory": "embedded", "latency": "measured"}))
+        policies.insert(0, ("llm", {"backend_factory": "embedded", "latency": "fixed:6.6"}))
     for name, kwargs in policies:
         policy = make_policy(name, **kwargs)
         started = time.perf_counter()

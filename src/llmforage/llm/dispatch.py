@@ -12,7 +12,9 @@ outside the whitelist the robot falls back, and the controller never stalls. The
   retried call can never take longer than an unretried timeout.
 
 The event loop lives in one background thread for the dispatcher's lifetime: SDK clients keep pooled
-connections bound to the loop that opened them, so every batch must run on the same loop.
+connections bound to the loop that opened them, so every batch must run on the same loop.  ``submit``
+returns at once with a future (pipelined decisions: the simulation advances while calls are in flight);
+the concurrency bound holds over every batch in flight together.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class Dispatcher:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._executor: concurrent.futures.ThreadPoolExecutor | None = None
+        self._semaphore: asyncio.Semaphore | None = None  # made on the loop, shared by all batches
         self._start_lock = threading.Lock()
 
     # -- lifecycle -------------------------------------------------------------------------------------
@@ -97,7 +100,7 @@ class Dispatcher:
             if self._thread is not None:
                 self._thread.join(timeout=10)
             self._loop.close()
-            self._loop, self._thread = None, None
+            self._loop, self._thread, self._semaphore = None, None, None
         if self._executor is not None:
             self._executor.shutdown(wait=False, cancel_futures=True)
             self._executor = None
@@ -105,13 +108,21 @@ class Dispatcher:
     # -- dispatch --------------------------------------------------------------------------------------
     def run(self, jobs: Sequence[tuple[Any, LLMRequest]]) -> list[CallOutcome]:
         """Outcomes of ``(client, request)`` jobs, in order; blocks until every job has resolved."""
+        return self.submit(jobs).result() if jobs else []
+
+    def submit(self, jobs: Sequence[tuple[Any, LLMRequest]]) -> concurrent.futures.Future:
+        """Start every job and return at once; the future's result is the outcomes, in order."""
         if not jobs:
-            return []
+            done: concurrent.futures.Future = concurrent.futures.Future()
+            done.set_result([])
+            return done
         loop = self._ensure_loop()
-        return asyncio.run_coroutine_threadsafe(self._run_all(jobs), loop).result()
+        return asyncio.run_coroutine_threadsafe(self._run_all(list(jobs)), loop)
 
     async def _run_all(self, jobs: Sequence[tuple[Any, LLMRequest]]) -> list[CallOutcome]:
-        semaphore = asyncio.Semaphore(self.concurrency)
+        if self._semaphore is None:
+            self._semaphore = asyncio.Semaphore(self.concurrency)
+        semaphore = self._semaphore
         return list(await asyncio.gather(*(self._resolve(semaphore, c, r) for c, r in jobs)))
 
     async def _resolve(self, semaphore: asyncio.Semaphore, client: Any, request: LLMRequest) -> CallOutcome:

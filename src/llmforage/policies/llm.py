@@ -89,11 +89,42 @@ def parse_latency(spec: str | float | LatencyModel) -> LatencyModel:
 BackendFactory = Backend | Callable[[str], Any] | str
 
 
+class PendingDecisions:
+    """A batch whose questions are in flight (``LLMPolicy.submit``); ``result()`` waits for the answers
+    and returns the batch's :class:`~llmforage.engine.requests.Actions`, once."""
+
+    def __init__(self, policy, batch, observations, indices, jobs, known, future, keys) -> None:
+        self.policy = policy
+        self.batch = batch
+        self.observations = observations
+        self.indices = indices
+        self.jobs = jobs
+        self.known = known  # outcomes from the cache (None: asked)
+        self.future = future
+        self.keys = keys
+        self._actions: Actions | None = None
+
+    def done(self) -> bool:
+        return self.future is None or self.future.done()
+
+    def result(self) -> Actions:
+        if self._actions is None:
+            if not self.jobs:
+                self._actions = Actions(action=np.zeros(0, dtype=np.int8))
+                return self._actions
+            asked = iter(self.future.result() if self.future is not None else [])
+            outcomes = [known if known is not None else next(asked) for known in self.known]
+            self._actions = self.policy._finish(self, outcomes)
+        return self._actions
+
+
 class LLMPolicy:
     """Answers decision batches by asking one LLM client per robot.
 
     ``backend_factory`` is a backend name from :data:`llmforage.llm.registry.BACKENDS` (built with
     ``backend_options``), a :class:`~llmforage.llm.base.Backend`, or any callable ``robot_id -> client``.
+    ``latency`` defaults to ``fixed:6.6`` (the paper's mean), so results do not depend on the machine's load;
+    with a fixed latency the simulation keeps going while calls are in flight (``submit``).
     ``concurrency`` defaults to the backend's ``default_concurrency`` (64 for APIs, 1 per embedded model
     instance). ``timeout`` is the per-call budget in seconds, ``retries`` the transport retries inside it.
     """
@@ -106,7 +137,7 @@ class LLMPolicy:
         self,
         backend_factory: BackendFactory = "embedded",
         *,
-        latency: str | float | LatencyModel = "measured",
+        latency: str | float | LatencyModel = "fixed:6.6",
         concurrency: int | None = None,
         timeout: float = 30.0,
         retries: int = 0,
@@ -133,15 +164,19 @@ class LLMPolicy:
         self.max_rationale_chars = int(max_rationale_chars)
         self.records: list[DecisionRecord] = []
         self.cache = cache
-        self._clients: dict[tuple[int, int, int], Any] = {}
+        self._clients: dict[tuple[int, int], Any] = {}
         self._counter = DecisionCounter()
         self._schemas: dict[tuple[str, ...], tuple[dict[str, Any], str]] = {}
         self._reset_metrics()
 
     # -- the policy interface --------------------------------------------------------------------------
     def decide(self, batch: DecisionBatch) -> Actions:
+        return self.submit(batch).result()
+
+    def submit(self, batch: DecisionBatch) -> PendingDecisions:
+        """Send the batch's questions and return at once; ``result()`` waits for the answers."""
         if len(batch) == 0:
-            return Actions(action=np.zeros(0, dtype=np.int8))
+            return PendingDecisions(self, batch, [], [], [], [], None, [])
         observations = observations_from_batch(batch)
         indices = self._counter.assign(batch)
         jobs = []
@@ -157,9 +192,36 @@ class LLMPolicy:
                 seed=decision_seed(observation.seed, observation.robot, index),
                 timeout=self.timeout,
             )
-            jobs.append((self.client_for(observation.trial, observation.robot, observation.seed), request))
-        outcomes, cached = self._answers(jobs, [o.seed for o in observations])
+            jobs.append((self.client_for(observation.robot, observation.seed), request))
+        keys: list[str | None] = [None] * len(jobs)
+        known: list[CallOutcome | None] = [None] * len(jobs)
+        if self.cache is not None:
+            keys = [self.cache.key(request) for _client, request in jobs]
+            known = [self.cache.get(k) for k in keys]
+        ask = [i for i, outcome in enumerate(known) if outcome is None]
+        future = self.dispatcher.submit([jobs[i] for i in ask]) if ask else None
+        return PendingDecisions(self, batch, observations, indices, jobs, known, future, keys)
 
+    def planned_latency(self, batch: DecisionBatch) -> np.ndarray | None:
+        """How long each robot of the batch will wait, known before the answers (fixed or none), else
+        None (``measured``: the wait is the call itself, so the simulation must wait for the answers)."""
+        if self.latency.kind == "measured":
+            return None
+        return np.full(len(batch), self.latency.wait(0.0), dtype=np.float64)
+
+    def _finish(self, pending: PendingDecisions, outcomes: list[CallOutcome]) -> Actions:
+        batch, observations, indices, jobs = (
+            pending.batch,
+            pending.observations,
+            pending.indices,
+            pending.jobs,
+        )
+        cached = [o is not None for o in pending.known]
+        if self.cache is not None:
+            for i, outcome in enumerate(outcomes):
+                if not cached[i]:
+                    self.cache.put(pending.keys[i], observations[i].seed, outcome)
+            self._cached += sum(cached)
         fallback = fallback_actions(batch)
         action = fallback.action.copy()
         for row, outcome in enumerate(outcomes):
@@ -182,44 +244,24 @@ class LLMPolicy:
                         bool(infeasible[row]),
                         float(wait[row]),
                         int(fallback.pheromone[row]),
-                        bool(cached[row]),
+                        cached[row],
                     )
                 )
         return Actions(action=action, pheromone=fallback.pheromone.copy(), latency=wait)
 
-    def _answers(self, jobs: list, seeds: list[int]) -> tuple[list[CallOutcome], list[bool]]:
-        """Every job's outcome: from the cache where it holds the answer, else from the model."""
-        if self.cache is None:
-            return self.dispatcher.run(jobs), [False] * len(jobs)
-        keys = [self.cache.key(request) for _client, request in jobs]
-        outcomes: list[CallOutcome | None] = [self.cache.get(k) for k in keys]
-        cached = [o is not None for o in outcomes]
-        ask = [i for i, o in enumerate(outcomes) if o is None]
-        for i, outcome in zip(ask, self.dispatcher.run([jobs[i] for i in ask]), strict=True):
-            outcomes[i] = outcome
-            self.cache.put(keys[i], seeds[i], outcome)
-        self._cached += sum(cached)
-        return [o for o in outcomes if o is not None], cached
-
-    def fingerprint(self) -> str:
-        """What determines this policy's answers (the key prefix of its cached answers)."""
-        describe = (
-            self.backend.describe() if hasattr(self.backend, "describe") else {"backend": self.backend_name}
-        )
-        return answer_fingerprint(describe, self.prompt_version, self.max_rationale_chars)
-
     # -- robots' clients -------------------------------------------------------------------------------
-    def client_for(self, trial: int, robot: int, seed: int) -> Any:
-        """Robot ``robot``'s client in trial ``trial`` (seed ``seed``): made on first use, never shared."""
-        key = (seed, trial, robot)
+    def client_for(self, robot: int, seed: int) -> Any:
+        """Robot ``robot``'s client in the trial of seed ``seed``: made on first use, never shared (and
+        never depending on where the trial sits in its batch)."""
+        key = (seed, robot)
         client = self._clients.get(key)
         if client is None:
-            client = self._clients[key] = self.backend(robot_id(trial, robot))
+            client = self._clients[key] = self.backend(robot_id(robot))
         return client
 
     @property
-    def clients(self) -> dict[tuple[int, int, int], Any]:
-        """Every robot's client, keyed ``(seed, trial, robot)`` (read-only view for inspection and tests)."""
+    def clients(self) -> dict[tuple[int, int], Any]:
+        """Every robot's client, keyed ``(seed, robot)`` (read-only view for inspection and tests)."""
         return dict(self._clients)
 
     def reset(self) -> None:
@@ -247,6 +289,13 @@ class LLMPolicy:
         self._tokens_in = 0
         self._tokens_out = 0
         self._cached = 0
+
+    def fingerprint(self) -> str:
+        """What determines this policy's answers (the key prefix of its cached answers)."""
+        describe = (
+            self.backend.describe() if hasattr(self.backend, "describe") else {"backend": self.backend_name}
+        )
+        return answer_fingerprint(describe, self.prompt_version, self.max_rationale_chars)
 
     def _count(self, outcomes: list[CallOutcome], infeasible: np.ndarray, cached: list[bool]) -> None:
         for outcome, hit in zip(outcomes, cached, strict=True):
