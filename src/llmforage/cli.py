@@ -1,21 +1,25 @@
-"""The ``llmforage`` command line (typer): run, layout, tune, probe, demo.
+"""The ``llmforage`` command line (typer): run, layout, animate, snapshots, view, tune, probe, demo.
 
-Bad input (an unknown key, a value out of range, a layout that cannot fit, an unknown policy or backend)
-prints one clear message naming the field, exits with code 2 and writes nothing.
+Bad input (an unknown key, a value out of range, a layout that cannot fit, an unknown policy or backend, a
+recording or decision log that does not load or does not belong together) prints one clear message naming
+the field, exits with code 2 and writes nothing.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from pydantic import ValidationError
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -59,7 +63,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 
 def fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -396,6 +400,223 @@ def layout(
         }
         path = plot_layouts(cfgs, seed, out_path)
         out.print(f"layout: {path}")
+
+    guarded(body)
+
+
+# --- pictures of a recording: animate, snapshots, view ---------------------------------------------
+
+#: Above this many pictures an animation takes minutes; a faster --speed covers the trial in fewer.
+MAX_ANIMATION_FRAMES = 5000
+#: Without --speed an animation shows the whole trial in at most this many pictures.
+DEFAULT_ANIMATION_FRAMES = 300
+
+
+def load_recording(path: Path):
+    """The trajectory saved by ``run --record``; a missing or unreadable file is a usage error."""
+    from llmforage.engine.trajectory import Trajectory
+
+    if not path.is_file():
+        raise UsageError(f"{path}: no such recording (write one with: llmforage run --record FILE)")
+    if not zipfile.is_zipfile(path):
+        raise UsageError(f"{path}: not a readable llmforage recording (not an .npz archive)")
+    try:
+        return Trajectory.load(path)
+    except (OSError, EOFError, KeyError, TypeError, ValueError, zipfile.BadZipFile) as exc:
+        raise UsageError(
+            f"{path}: not a readable llmforage recording ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def recorded_trial(traj, trial: int) -> int:
+    if not 0 <= trial < traj.n_trials:
+        raise UsageError(f"--trial = {trial}; the recording holds trials 0..{traj.n_trials - 1}")
+    return trial
+
+
+def recorded_decisions(traj, trial: int, log: Path | None):
+    """The trial's decision points, with the decision log's records (matched by trial seed) when given."""
+    from llmforage.decisions.log import load_decision_log
+    from llmforage.viz.decisions import DecisionLogMismatch, trial_decisions
+
+    if log is None:
+        return trial_decisions(traj, trial)
+    if not log.is_file():
+        raise UsageError(f"--decisions {log}: no such file (write one with: llmforage run --decisions FILE)")
+    try:
+        records = load_decision_log(log)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise UsageError(f"--decisions {log}: {exc}") from None
+    try:
+        placed = trial_decisions(traj, trial, records)
+    except DecisionLogMismatch as exc:
+        raise UsageError(f"--decisions {log}: {exc}") from None
+    if not any(d.record is not None for d in placed):
+        err.print(
+            f"note: {escape(str(log))} holds no decision of trial {trial} (seed {int(traj.seeds[trial])})",
+            highlight=False,
+        )
+    return placed
+
+
+def check_output(path: Path, suffixes: tuple[str, ...], what: str) -> Path:
+    """Refuse an output path before anything is rendered: a wrong suffix, a folder, an unwritable place."""
+    if path.suffix.lower() not in suffixes:
+        raise UsageError(f"--out {path}: {what} must be a {' or '.join(suffixes)} file")
+    if path.is_dir():
+        raise UsageError(f"--out {path}: is a folder")
+    parent = path.parent.resolve()
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise UsageError(f"--out {path}: cannot write under {parent}")
+    return path
+
+
+def size_label(path: Path) -> str:
+    size = path.stat().st_size
+    return f"{size / 1e6:.2f} MB" if size >= 1e6 else f"{size / 1e3:.0f} kB"
+
+
+RecordingArg = Annotated[Path, typer.Argument(help="trajectory written by: llmforage run --record FILE")]
+DecisionsOpt = Annotated[
+    Path | None,
+    typer.Option("--decisions", help="decision log of the same run (llmforage run --decisions FILE)"),
+]
+TrialOpt = Annotated[int, typer.Option("--trial", help="trial of the recording (0 = the first)")]
+
+
+@app.command()
+def animate(
+    recording: RecordingArg,
+    out_path: Annotated[Path, typer.Option("--out", help="trial.gif (Pillow) or trial.mp4 (ffmpeg)")],
+    decisions: DecisionsOpt = None,
+    trial: TrialOpt = 0,
+    fps: Annotated[float, typer.Option(help="pictures per second of video, 1 to 60")] = 10.0,
+    speed: Annotated[
+        float | None,
+        typer.Option(help="simulated seconds per second of video (default: the trial in 300 pictures)"),
+    ] = None,
+) -> None:
+    """Animate one recorded trial: robots by state, cargo, pheromones, trails, clock and decisions."""
+
+    def body() -> None:
+        from llmforage.viz.animate import ANIMATION_SUFFIXES, animation_frames
+        from llmforage.viz.animate import animate as render_animation
+
+        check_output(out_path, ANIMATION_SUFFIXES, "an animation")
+        if not 1 <= fps <= 60:
+            raise UsageError(f"--fps = {fps:g}; allowed [1, 60]")
+        if speed is not None and not 0 < speed <= 100000:
+            raise UsageError(f"--speed = {speed:g}; allowed (0, 100000]")
+        traj = load_recording(recording)
+        recorded_trial(traj, trial)
+        placed = recorded_decisions(traj, trial, decisions)
+        try:
+            frames = animation_frames(traj, fps, max_frames=DEFAULT_ANIMATION_FRAMES, speed=speed)
+        except ValueError as exc:
+            raise UsageError(f"--speed: {exc}") from None
+        if len(frames) > MAX_ANIMATION_FRAMES:
+            raise UsageError(
+                f"--speed = {speed:g} makes {len(frames)} pictures (at most {MAX_ANIMATION_FRAMES}); "
+                "raise --speed"
+            )
+        if out_path.suffix.lower() == ".mp4":
+            from llmforage.viz.animate import MissingFFmpegError, _ffmpeg
+
+            try:
+                _ffmpeg()
+            except MissingFFmpegError as exc:
+                raise UsageError(str(exc)) from None
+        stride = int(frames[1] - frames[0]) if len(frames) > 1 else 1
+        shown_speed = stride * traj.dt * traj.record_every * fps
+        with progress_bar("rendering") as bar:
+            task = bar.add_task(f"rendering {len(frames)} pictures", total=len(frames))
+            path = render_animation(
+                traj,
+                trial,
+                out_path,
+                fps=fps,
+                speed=speed,
+                max_frames=DEFAULT_ANIMATION_FRAMES,
+                decisions=placed,
+                progress=lambda done, _total: bar.update(task, completed=done),
+            )
+        out.print(
+            f"animation: {escape(str(path))} ({len(frames)} pictures at {fps:g} fps, {shown_speed:g}x, "
+            f"{len(placed)} decisions, {size_label(path)})",
+            highlight=False,
+            soft_wrap=True,
+        )
+
+    guarded(body)
+
+
+@app.command()
+def snapshots(
+    recording: RecordingArg,
+    robot: Annotated[
+        int | None,
+        typer.Option("--robot", help="robot whose trip is shown (default: the first to finish one)"),
+    ] = None,
+    decisions: DecisionsOpt = None,
+    trial: TrialOpt = 0,
+    out_path: Annotated[
+        Path | None,
+        typer.Option("--out", help="PNG file (default: RECORDING_trialK_robotR_snapshots.png beside it)"),
+    ] = None,
+) -> None:
+    """A strip of one robot's pickup -> deposit -> decision (the paper's Fig. 4), as one PNG."""
+
+    def body() -> None:
+        from llmforage.viz.snapshots import snapshot_strip, trip_moments
+
+        if out_path is not None:
+            check_output(out_path, (".png",), "a snapshot strip")
+        traj = load_recording(recording)
+        recorded_trial(traj, trial)
+        placed = recorded_decisions(traj, trial, decisions)
+        try:
+            shown_robot, moments = trip_moments(traj, trial, robot, placed)
+        except ValueError as exc:
+            raise UsageError(f"--robot: {exc}" if robot is not None else str(exc)) from None
+        path = out_path or recording.with_name(
+            f"{recording.stem}_trial{trial}_robot{shown_robot}_snapshots.png"
+        )
+        check_output(path, (".png",), "a snapshot strip")
+        snapshot_strip(traj, trial, path, robot=shown_robot, decisions=placed)
+        told = ", ".join(f"{m.kind} {m.time:.1f} s" for m in moments)
+        out.print(
+            f"snapshots: {escape(str(path))} (robot {shown_robot}: {told})", highlight=False, soft_wrap=True
+        )
+
+    guarded(body)
+
+
+@app.command()
+def view(
+    recording: RecordingArg,
+    out_path: Annotated[Path, typer.Option("--out", help="HTML file (self-contained, opens offline)")],
+    decisions: DecisionsOpt = None,
+    trial: TrialOpt = 0,
+) -> None:
+    """One self-contained HTML replay of a recorded trial with play, scrub, follow and every decision."""
+
+    def body() -> None:
+        from llmforage.viz.html import write_viewer
+
+        check_output(out_path, (".html", ".htm"), "a viewer")
+        traj = load_recording(recording)
+        recorded_trial(traj, trial)
+        placed = recorded_decisions(traj, trial, decisions)
+        path = write_viewer(traj, trial, out_path, decisions=placed)
+        logged = sum(d.record is not None for d in placed)
+        out.print(
+            f"viewer: {escape(str(path))} ({size_label(path)}, {len(placed)} decisions, {logged} with the "
+            "model's text)",
+            highlight=False,
+            soft_wrap=True,
+        )
 
     guarded(body)
 
