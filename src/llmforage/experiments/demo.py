@@ -3,11 +3,13 @@
 All three policies face the same seeds, so the same layouts (paper Sec. 5).  LLM-Foraging uses the embedded
 offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the measured latency model, and the same
 CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).  Writes a comparison
-table, the operational metrics, a box plot, the initial layout and an animation of one LLM-Foraging trial.
+table, the operational metrics, a box plot, the initial layout and, for one LLM-Foraging trial with its
+decisions, an animation, the HTML viewer and a pickup -> deposit -> decision snapshot strip.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 from pathlib import Path
@@ -41,6 +43,27 @@ def ga_params() -> tuple[CPFAParams, str]:
     return CPFAParams(), "CPFAExample reference set"
 
 
+def watch_trial(watched: RunResult, records: list, out_dir: Path, trial: int = 0) -> dict[str, str]:
+    """The recording of the watched policy, and of its trial ``trial`` an animation, the HTML viewer and a
+    snapshot strip (pickup -> deposit -> decision), each with the trial's decisions from ``records``."""
+    from llmforage.viz.animate import animate
+    from llmforage.viz.decisions import trial_decisions
+    from llmforage.viz.html import write_viewer
+    from llmforage.viz.snapshots import NoTripError, snapshot_strip
+
+    traj = watched.trajectory
+    stem = f"{watched.policy}_trial{trial}"
+    files = {"trajectory": str(traj.save(out_dir / f"{watched.policy}_trajectory.npz"))}
+    decisions = trial_decisions(traj, trial, records or None)
+    files["animation"] = str(animate(traj, trial, out_dir / f"{stem}.gif", decisions=decisions))
+    files["viewer"] = str(write_viewer(traj, trial, out_dir / f"{stem}.html", decisions=decisions))
+    # A trial too short for one whole trip has no strip.
+    with contextlib.suppress(NoTripError):
+        strip = snapshot_strip(traj, trial, out_dir / f"{stem}_snapshots.png", None, decisions)
+        files["snapshots"] = str(strip)
+    return files
+
+
 def run_demo(
     out_dir: Path,
     trials: int = 3,
@@ -61,6 +84,7 @@ def run_demo(
         f"base seed {seed}; CPFA parameters: {params_source}"
     )
     runs: dict[str, RunResult] = {}
+    llm_records: list = []
     policies: list[tuple[str, dict[str, Any]]] = [("cpfa", {}), ("rules", {})]
     if with_llm:
         policies.insert(0, ("llm", {"backend_factory": "embedded", "latency": "measured"}))
@@ -74,7 +98,8 @@ def run_demo(
         if name == "llm":
             from llmforage.decisions.log import save_decision_log
 
-            save_decision_log(policy.records, out_dir / "llm_decisions.jsonl")
+            llm_records = list(policy.records)
+            save_decision_log(llm_records, out_dir / "llm_decisions.jsonl")
         if hasattr(policy, "close"):
             policy.close()
 
@@ -113,18 +138,7 @@ def run_demo(
     files["layout"] = str(plot_layouts(layout_cfgs, seed, out_dir / "layout.png"))
     watched = runs.get("llm") or runs["cpfa"]
     if watched.trajectory is not None:
-        from llmforage.viz.animate import animate
-
-        watched.trajectory.save(out_dir / f"{watched.policy}_trajectory.npz")
-        files["animation"] = str(animate(watched.trajectory, 0, out_dir / f"{watched.policy}_trial0.gif"))
-        try:
-            from llmforage.viz.html import write_viewer
-
-            files["viewer"] = str(
-                write_viewer(watched.trajectory, 0, out_dir / f"{watched.policy}_trial0.html")
-            )
-        except ImportError:  # pragma: no cover - the viewer ships with viz
-            pass
+        files.update(watch_trial(watched, llm_records, out_dir))
     summary = {name: {**r.summary(), "deposited": r.deposited} for name, r in runs.items()}
     report = {
         "config": cfg.model_dump(mode="json"),
