@@ -11,7 +11,7 @@ LLAMA_VERSION := 0.3.36
 # CMAKE_ARGS, hence --no-cache-dir and a cache folder of our own keyed by the flag.
 WHEELHOUSE ?= $(HOME)/.cache/llmforage/wheels-nonative
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean browser
 
 $(VENV)/.base: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,10 +35,26 @@ $(VENV)/.dev: $(VENV)/.embedded
 	$(PIP) install --quiet -e '.[llm,dev]'
 	touch $@
 
+# The browser test (tests/test_viz_browser.py) drives Debian's Chromium through playwright's Python driver
+# (the dev extra); playwright's own browser download is never used.  Chromium is installed with apt-get when
+# it is missing and this runs as root; otherwise the test is skipped and says why.
+CHROMIUM ?= /usr/bin/chromium
+browser:
+	@if [ -x $(CHROMIUM) ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing Debian's chromium for the browser test"; \
+		export DEBIAN_FRONTEND=noninteractive; \
+		apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1 \
+		|| { apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium >/dev/null; } \
+		|| echo "WARNING: could not install chromium: the browser test will be skipped"; \
+	else \
+		echo "WARNING: $(CHROMIUM) is missing and this is not root: the browser test will be skipped"; \
+	fi
+
 demo: $(VENV)/.embedded
 	$(VENV)/bin/llmforage demo --out out/demo
 
-test: $(VENV)/.dev
+test: $(VENV)/.dev browser
 	@$(VENV)/bin/pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; \
 	exit $$rc
