@@ -201,10 +201,19 @@ def _have_ffmpeg() -> bool:
 
 
 @pytest.mark.skipif(not _have_ffmpeg(), reason="no ffmpeg and no imageio-ffmpeg")
-def test_mp4(tmp_path, traj):
-    path = anim.animate(traj, 0, tmp_path / "trial.mp4", every=4)
-    assert path.stat().st_size > 1000
+def test_mp4_has_its_frames_size_and_moving_content(tmp_path, traj):
+    import imageio_ffmpeg
+
+    path = anim.animate(traj, 0, tmp_path / "trial.mp4", fps=10, every=4, dpi=50)
     assert path.read_bytes()[4:8] == b"ftyp"
+    frames = imageio_ffmpeg.read_frames(str(path))
+    meta = next(frames)
+    pictures = [np.frombuffer(f, dtype=np.uint8) for f in frames]
+    assert len(pictures) == len(anim.frame_indices(traj.poses.shape[0], 4))
+    assert tuple(meta["size"]) == (380, 280)  # 7.6 x 5.6 in at 50 dpi, both sides even already
+    assert meta["fps"] == pytest.approx(10)
+    moving = [np.abs(a.astype(int) - b.astype(int)).mean() > 0.05 for a, b in itertools.pairwise(pictures)]
+    assert sum(moving) >= 0.8 * len(moving)
 
 
 # --- HTML viewer -----------------------------------------------------------------------------------

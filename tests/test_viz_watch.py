@@ -169,32 +169,6 @@ def test_the_panel_lists_the_latest_decisions_with_fallback_and_rationale(traj, 
     assert all(len(line) <= anim.DECISION_LINE + 2 for line in anim.decision_lines(hostile))
 
 
-def _have_ffmpeg() -> bool:
-    try:
-        anim._ffmpeg()
-    except anim.MissingFFmpegError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _have_ffmpeg(), reason="no imageio-ffmpeg and no ffmpeg on PATH")
-def test_mp4_has_its_frames_size_and_moving_content(tmp_path, traj, records):
-    import imageio_ffmpeg
-
-    path = anim.animate(
-        traj, 0, tmp_path / "t.mp4", fps=10, every=5, dpi=50, decisions=trial_decisions(traj, 0)
-    )
-    expected = len(anim.frame_indices(traj.poses.shape[0], 5))
-    frames = imageio_ffmpeg.read_frames(str(path))
-    meta = next(frames)
-    pictures = [np.frombuffer(f, dtype=np.uint8) for f in frames]
-    assert len(pictures) == expected
-    assert tuple(meta["size"]) == (380, 280)  # 7.6 x 5.6 in at 50 dpi, both sides even already
-    assert meta["fps"] == pytest.approx(10)
-    moving = [np.abs(a.astype(int) - b.astype(int)).mean() > 0.05 for a, b in itertools.pairwise(pictures)]
-    assert sum(moving) >= 0.8 * len(moving)
-
-
 # --- snapshot strip ----------------------------------------------------------------------------------
 
 
