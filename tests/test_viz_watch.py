@@ -391,3 +391,13 @@ def test_rich_markup_in_a_path_is_printed_as_text(tmp_path):
     res = invoke("view", tmp_path / "[bold]nope[/bold].npz", "--out", tmp_path / "v.html")
     assert res.exit_code == 2
     assert "[bold]nope[/bold].npz" in res.output
+
+
+def test_mp4_without_any_ffmpeg_exits_2_and_writes_nothing(tmp_path, run, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(anim.shutil, "which", lambda name: None)
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
+    res = invoke("animate", run[2], "--out", tmp_path / "out" / "t.mp4")
+    assert res.exit_code == 2 and "needs ffmpeg" in res.output
+    assert not (tmp_path / "out").exists()

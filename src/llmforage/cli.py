@@ -434,7 +434,7 @@ def recorded_trial(traj, trial: int) -> int:
     return trial
 
 
-def recorded_decisions(traj, trial: int, log: Path | None):
+def decisions_of_trial(traj, trial: int, log: Path | None):
     """The trial's decision points, with the decision log's records (matched by trial seed) when given."""
     from llmforage.decisions.log import load_decision_log
     from llmforage.viz.decisions import DecisionLogMismatch, trial_decisions
@@ -501,7 +501,7 @@ def animate(
     """Animate one recorded trial: robots by state, cargo, pheromones, trails, clock and decisions."""
 
     def body() -> None:
-        from llmforage.viz.animate import ANIMATION_SUFFIXES, animation_frames
+        from llmforage.viz.animate import ANIMATION_SUFFIXES, MissingFFmpegError, animation_frames
         from llmforage.viz.animate import animate as render_animation
 
         check_output(out_path, ANIMATION_SUFFIXES, "an animation")
@@ -511,7 +511,7 @@ def animate(
             raise UsageError(f"--speed = {speed:g}; allowed (0, 100000]")
         traj = load_recording(recording)
         recorded_trial(traj, trial)
-        placed = recorded_decisions(traj, trial, decisions)
+        placed = decisions_of_trial(traj, trial, decisions)
         try:
             frames = animation_frames(traj, fps, max_frames=DEFAULT_ANIMATION_FRAMES, speed=speed)
         except ValueError as exc:
@@ -521,27 +521,23 @@ def animate(
                 f"--speed = {speed:g} makes {len(frames)} pictures (at most {MAX_ANIMATION_FRAMES}); "
                 "raise --speed"
             )
-        if out_path.suffix.lower() == ".mp4":
-            from llmforage.viz.animate import MissingFFmpegError, _ffmpeg
-
-            try:
-                _ffmpeg()
-            except MissingFFmpegError as exc:
-                raise UsageError(str(exc)) from None
         stride = int(frames[1] - frames[0]) if len(frames) > 1 else 1
         shown_speed = stride * traj.dt * traj.record_every * fps
         with progress_bar("rendering") as bar:
             task = bar.add_task(f"rendering {len(frames)} pictures", total=len(frames))
-            path = render_animation(
-                traj,
-                trial,
-                out_path,
-                fps=fps,
-                speed=speed,
-                max_frames=DEFAULT_ANIMATION_FRAMES,
-                decisions=placed,
-                progress=lambda done, _total: bar.update(task, completed=done),
-            )
+            try:
+                path = render_animation(
+                    traj,
+                    trial,
+                    out_path,
+                    fps=fps,
+                    speed=speed,
+                    max_frames=DEFAULT_ANIMATION_FRAMES,
+                    decisions=placed,
+                    progress=lambda done, _total: bar.update(task, completed=done),
+                )
+            except MissingFFmpegError as exc:  # raised before anything is rendered or written
+                raise UsageError(str(exc)) from None
         out.print(
             f"animation: {escape(str(path))} ({len(frames)} pictures at {fps:g} fps, {shown_speed:g}x, "
             f"{len(placed)} decisions, {size_label(path)})",
@@ -575,7 +571,7 @@ def snapshots(
             check_output(out_path, (".png",), "a snapshot strip")
         traj = load_recording(recording)
         recorded_trial(traj, trial)
-        placed = recorded_decisions(traj, trial, decisions)
+        placed = decisions_of_trial(traj, trial, decisions)
         try:
             shown_robot, moments = trip_moments(traj, trial, robot, placed)
         except ValueError as exc:
@@ -608,7 +604,7 @@ def view(
         check_output(out_path, (".html", ".htm"), "a viewer")
         traj = load_recording(recording)
         recorded_trial(traj, trial)
-        placed = recorded_decisions(traj, trial, decisions)
+        placed = decisions_of_trial(traj, trial, decisions)
         path = write_viewer(traj, trial, out_path, decisions=placed)
         logged = sum(d.record is not None for d in placed)
         out.print(
