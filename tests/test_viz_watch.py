@@ -11,6 +11,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -394,8 +395,6 @@ def test_rich_markup_in_a_path_is_printed_as_text(tmp_path):
 
 
 def test_mp4_without_any_ffmpeg_exits_2_and_writes_nothing(tmp_path, run, monkeypatch):
-    import sys
-
     monkeypatch.setattr(anim.shutil, "which", lambda name: None)
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
     res = invoke("animate", run[2], "--out", tmp_path / "out" / "t.mp4")
