@@ -184,9 +184,12 @@ def test_snapshot_strip_shows_one_robots_pickup_deposit_and_decision(tmp_path, t
     drops = traj.events_of(0, "deposit")
     assert drop.time == drops[(drops[:, 1] == robot) & (drops[:, 0] >= pick.time)][0, 0]
     decision = next(d for d in placed if d.robot == robot and d.time >= drop.time)
-    assert decide.shown_at >= decision.acted and decision.record.rationale[:20] in decide.caption.replace(
-        "\n", " "
-    )
+    assert decide.decision == decision and decision.fallback is None  # an answered decision is preferred
+    fell_back = trip_moments(traj, 0, 1, placed)[1][-1]  # robot 1's answers at the nest are not allowed
+    assert fell_back.decision.fallback == "not_allowed"
+    assert "(fallback: not_allowed)" in fell_back.caption.replace("\n", " ")
+    assert decide.shown_at >= decision.acted
+    assert decision.record.rationale[:20] in decide.caption.replace("\n", " ")
     path = snapshot_strip(traj, 0, tmp_path / "strip.png", decisions=placed, dpi=60)
     with Image.open(path) as img:
         assert img.size == (12 * 60, round(5.2 * 60))

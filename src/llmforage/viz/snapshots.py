@@ -37,6 +37,11 @@ class Moment:
     time: float  # s, when it happened
     shown_at: float  # s, the frame drawn
     caption: str
+    decision: PlacedDecision | None = None  # the decision panel's
+
+
+#: Caption lines are wrapped to the width of a panel (characters of the monospace caption font).
+CAPTION_CHARS = 52
 
 
 def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecision]) -> list[Moment] | None:
@@ -60,9 +65,12 @@ def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecisi
         told = f"{event_label(decision.event)} -> {action_label(decision.action)}"
         if decision.fallback:
             told += f" (fallback: {decision.fallback})"
-        lines = [f"decision · asked {decision.time:.1f} s, acted {acted:.1f} s", told]
+        lines = [f"decision · asked {decision.time:.1f} s, acted {acted:.1f} s"]
+        lines += textwrap.wrap(told, CAPTION_CHARS)
         if decision.rationale:
-            lines += textwrap.wrap(f'"{one_line(decision.rationale, 96)}"', 50)[:2]
+            lines += textwrap.wrap(f'"{one_line(decision.rationale, 2 * CAPTION_CHARS - 6)}"', CAPTION_CHARS)[
+                :2
+            ]
         return [
             Moment(
                 "pickup",
@@ -76,7 +84,7 @@ def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecisi
                 float(drop[0]),
                 f"deposit · t = {drop[0]:.1f} s\nrobot {robot} delivers it (trial total {int(drop[3])})",
             ),
-            Moment("decision", decision.time, min(shown, end), "\n".join(lines)),
+            Moment("decision", decision.time, min(shown, end), "\n".join(lines), decision),
         ]
     return None
 
@@ -84,8 +92,8 @@ def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecisi
 def trip_moments(
     traj: Trajectory, trial: int, robot: int | None = None, decisions: list[PlacedDecision] | None = None
 ) -> tuple[int, list[Moment]]:
-    """``(robot, [pickup, deposit, decision])`` of the first complete trip of ``robot`` (or of the robot
-    that completes one first)."""
+    """``(robot, [pickup, deposit, decision])`` of the first complete trip of ``robot``, or of the robot
+    that completes one first, preferring one whose decision the model answered (no fallback)."""
     b = check_trial(traj, trial)
     n_robots = int(traj.robots[b])
     if robot is not None and not 0 <= robot < n_robots:
@@ -103,7 +111,14 @@ def trip_moments(
     trips = {r: m for r in range(n_robots) if (m := _trip(traj, b, r, decisions)) is not None}
     if not trips:
         raise NoTripError(f"no robot picks up, delivers and then decides in trial {b} of the recording")
-    first = min(trips, key=lambda r: (trips[r][-1].time, r))
+
+    # A decision the model answered (with its rationale) shows more than a fallback; then the earliest.
+    def rank(r: int) -> tuple[bool, float, int]:
+        decision = trips[r][-1].decision
+        answered = decision is not None and decision.record is not None and decision.fallback is None
+        return (not answered, trips[r][-1].time, r)
+
+    first = min(trips, key=rank)
     return first, trips[first]
 
 
