@@ -494,15 +494,19 @@ _SCRIPT = r"""
     if (e.key === "ArrowLeft") { frame = Math.max(0, frame - 1); render(frame); }
   });
   const legend = $("legend");
-  C.state_names.forEach((name, k) => {
+  const keys = C.state_names.map((name, k) => [name, C.states[k], false]).concat([
+    ["resource / carried", C.resource, false], ["pheromone (opacity = weight)", C.pheromone, false],
+    ["nest", C.nest, false], ["asking / just decided", C.decision, true], ["followed robot", C.focus, true],
+  ]);
+  for (const [name, colour, isRing] of keys) {
     const row = document.createElement("div");
     const key = document.createElement("span");
     key.className = "key";
-    key.style.background = C.states[k];
+    if (isRing) key.style.border = "2px solid " + colour; else key.style.background = colour;
     row.appendChild(key);
     row.appendChild(document.createTextNode(name));
     legend.appendChild(row);
-  });
+  }
   slider.max = String(F - 1);
   render(0);
   globalThis.llmforageViewer = {
@@ -537,7 +541,8 @@ canvas { border: 1px solid #ccc; cursor: pointer; }
 #detail dt { font-weight: bold; margin-top: 4px; }
 #detail dd { margin-left: 12px; font-family: monospace; white-space: pre-wrap; overflow-wrap: anywhere; }
 h4 { margin: 10px 0 4px 0; }
-.key { display: inline-block; width: 12px; height: 12px; border-radius: 6px; margin-right: 6px; }
+.key { display: inline-block; width: 12px; height: 12px; border-radius: 6px; margin-right: 6px;
+  box-sizing: border-box; vertical-align: middle; }
 </style>
 </head>
 <body>
