@@ -165,6 +165,11 @@ def test_the_panel_lists_the_latest_decisions_with_fallback_and_rationale(traj, 
     hostile = next(d for d in placed if d.robot == 0)
     scene.update(anim.nearest_frame(traj, hostile.time + 0.5))
     assert "</script><script>" in scene.panel.get_text()
+    later = trial_decisions(traj, 1, records)  # trial 1 has robots following pheromones not yet laid
+    infeasible = next(d for d in later if d.infeasible)
+    _fig, other = anim._scene_figure(traj, 1, 20.0, 40, later)
+    other.update(anim.nearest_frame(traj, infeasible.time + 0.5))
+    assert "-> follow pheromone (infeasible)" in other.panel.get_text()
     scene.update(0)
     assert "none yet" in scene.panel.get_text()
     assert all(len(line) <= anim.DECISION_LINE + 2 for line in anim.decision_lines(hostile))
@@ -229,6 +234,9 @@ def test_viewer_carries_every_decision_inert(tmp_path, traj, records):
     assert len(q["t"]) == len(placed) and q["robot"] == [d.robot for d in placed]
     assert q["rationale"] == [d.rationale for d in placed] and HOSTILE in q["rationale"]
     assert q["fallback"] == [d.fallback or "" for d in placed]
+    assert q["infeasible"] == [int(d.record.infeasible) for d in placed]
+    later = viewer_data(traj, 1, decisions=trial_decisions(traj, 1, records))["decisions"]
+    assert sum(later["infeasible"]) == sum(r.infeasible for r in records if r.seed == SEEDS[1]) > 0
     assert [q["action_names"][a] for a in q["action"]] == [d.action for d in placed]
     assert q["prompt"] == [d.record.prompt for d in placed]
     assert q["latency"] == pytest.approx([d.record.latency_s for d in placed], abs=1e-4)

@@ -2,7 +2,8 @@
 
 The robots answer from a script (``llmforage.llm.scripted``): robot 0 gives a rationale that is an HTML
 injection attempt, robot 1 answers nest events with an action they do not allow (so its decisions fall
-back, reason ``not_allowed``), the others take the event's last allowed action.
+back, reason ``not_allowed``), the others follow a pheromone at the nest (infeasible while none is laid)
+and take the last allowed action elsewhere.
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ def answer(request):
         return request.allowed[0], HOSTILE
     if robot.endswith("_1") and "USE_SITE_FIDELITY" in request.allowed:
         return "RETURN_FOR_INFO", "not allowed here"
-    return request.allowed[-1], f"robot {robot} takes {request.allowed[-1].lower()}"
+    # At the nest, following a pheromone is allowed but infeasible while none is laid.
+    action = "FOLLOW_PHEROMONE" if "FOLLOW_PHEROMONE" in request.allowed else request.allowed[-1]
+    return action, f"robot {robot} takes {action.lower()}"
 
 
 def record_run(folder: Path, seeds=SEEDS, duration: float = 150.0):

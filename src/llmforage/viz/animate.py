@@ -78,7 +78,8 @@ def decision_lines(decision: PlacedDecision, width: int = DECISION_LINE) -> list
     """The panel's lines for one decision: when, who, the event, the action carried out (and the fallback
     reason when the model's answer was not used), then the model's rationale clipped to two lines."""
     head = f"{decision.time:6.1f} s  robot {decision.robot}  {event_label(decision.event)}"
-    lines = [one_line(head, width), "  " + one_line(f"-> {action_label(decision.action)}", width - 2)]
+    action = f"-> {action_label(decision.action)}" + (" (infeasible)" if decision.infeasible else "")
+    lines = [one_line(head, width), "  " + one_line(action, width - 2)]
     if decision.fallback:
         lines.append("  " + one_line(f"fallback: {decision.fallback}", width - 2))
     if decision.rationale:

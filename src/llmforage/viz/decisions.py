@@ -54,6 +54,11 @@ class PlacedDecision:
         return self.record.fallback if self.record is not None else None
 
     @property
+    def infeasible(self) -> bool:
+        """Allowed but not executable here (e.g. no pheromone to follow): the engine searched uninformed."""
+        return self.record is not None and self.record.infeasible
+
+    @property
     def shown_until(self) -> float:
         return self.time if self.acted is None else self.acted
 

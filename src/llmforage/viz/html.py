@@ -357,7 +357,7 @@ _SCRIPT = r"""
   function decisionHead(k) {
     const action = Q.action[k] >= 0 ? label(Q.action_names[Q.action[k]]) : "(pending)";
     let text = fmt(Q.t[k]) + " s · robot " + Q.robot[k] + " · " + Q.event_labels[Q.event[k]];
-    text += " -> " + action;
+    text += " -> " + action + (Q.infeasible[k] ? " (infeasible)" : "");
     if (Q.logged[k]) {
       text += " · " + (Q.fallback[k] ? "fallback: " + Q.fallback[k] : "model's answer");
       text += " · " + Number(Q.latency[k]).toFixed(2) + " s";

@@ -63,6 +63,8 @@ def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecisi
         shown = acted + AFTER_INSTANT_ACTION_S if acted - decision.time < traj.dt else acted
         end = float(traj.frame_times[-1])
         told = f"{event_label(decision.event)} -> {action_label(decision.action)}"
+        if decision.infeasible:
+            told += " (infeasible: searched uninformed)"
         if decision.fallback:
             told += f" (fallback: {decision.fallback})"
         lines = [f"decision · asked {decision.time:.1f} s, acted {acted:.1f} s"]
