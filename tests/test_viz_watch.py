@@ -147,6 +147,20 @@ def test_gif_with_decisions_has_its_frames_size_and_moving_content(tmp_path, tra
     assert not list(tmp_path.glob(".*partial*"))
 
 
+def test_blitted_frames_with_the_panel_equal_full_redraws(traj, records):
+    placed = trial_decisions(traj, 0, records)
+    # frames around decisions: the panel changes on some and stays on others
+    frames = np.unique([anim.nearest_frame(traj, d.time + dt) for d in placed[:4] for dt in (0.0, 1.0, 2.0)])
+    fig, scene = anim._scene_figure(traj, 0, 20.0, 50, placed)
+    blitted = list(anim._render_frames(fig, scene, frames))
+    for frame, picture in zip(frames, blitted, strict=True):
+        fig2, scene2 = anim._scene_figure(traj, 0, 20.0, 50, placed)
+        scene2.update(int(frame))
+        fig2.canvas.draw()
+        full = np.asarray(fig2.canvas.buffer_rgba())[..., :3]
+        assert np.abs(full.astype(int) - picture.astype(int)).mean() < 0.5, frame
+
+
 def test_speed_sets_the_stride(traj):
     frame_dt = traj.dt * traj.record_every
     frames = anim.animation_frames(traj, fps=10, speed=30.0)

@@ -8,7 +8,8 @@ waits for its answer and a panel with the event, the action carried out and the 
 
 Everything is read from a ``Trajectory`` and a decision log (design.md: pictures never drive the
 simulation).  One set of artists is built per animation and only their offsets, colours, segments and
-texts change frame to frame; the static scene is drawn once and blitted back, so a frame costs about 20 ms.
+texts change frame to frame; the static scene is drawn once and blitted back, and so is the decision panel
+between decisions, so a picture costs about 10 to 25 ms (``benchmarks/watch_pictures.py``).
 """
 
 from __future__ import annotations
@@ -164,6 +165,7 @@ class TrialScene:
             zorder=9, bbox=box, visible=panel and bool(self.decisions),
         )  # fmt: skip
         self._panel_shown: int | None = None
+        self.panel_changed = True  # whether the last update changed the panel's text
         self.total = int(self.n_items)
 
     def legend(self, fig, **placement) -> None:
@@ -237,7 +239,8 @@ class TrialScene:
 
     def _update_panel(self, t: float) -> None:
         newest = self.latest_decision(t)
-        if newest == self._panel_shown:
+        self.panel_changed = newest != self._panel_shown
+        if not self.panel_changed:
             return
         self._panel_shown = newest
         if newest < 0:
@@ -304,18 +307,29 @@ def _render_frames(
     fig, scene: TrialScene, frames: np.ndarray, progress: Callable[[int, int], None] | None = None
 ) -> Iterator[np.ndarray]:
     """(H, W, 3) uint8 pictures of the frames: the static scene (walls, nest, legend, title: most of the text
-    rendering cost) is drawn once and blitted back under the moving artists."""
+    rendering cost) is drawn once and blitted back under the moving artists.  The decision panel, many lines
+    of text that change only when a decision comes, is drawn over that background only when it changes, and
+    the result is blitted back until the next change.  It lies right of the arena, clear of the artists
+    drawn over it."""
     canvas = fig.canvas
     moving = scene.update(int(frames[0]))
     for artist in moving:
         artist.set_animated(True)
     try:
         canvas.draw()
-        background = canvas.copy_from_bbox(fig.bbox)
+        static = canvas.copy_from_bbox(fig.bbox)
+        with_panel = None
         for done, frame in enumerate(frames, start=1):
-            canvas.restore_region(background)
-            for artist in scene.update(int(frame)):
-                fig.draw_artist(artist)
+            artists = scene.update(int(frame))
+            if with_panel is None or scene.panel_changed:
+                canvas.restore_region(static)
+                fig.draw_artist(scene.panel)
+                with_panel = canvas.copy_from_bbox(fig.bbox)
+            else:
+                canvas.restore_region(with_panel)
+            for artist in artists:
+                if artist is not scene.panel:
+                    fig.draw_artist(artist)
             yield np.asarray(canvas.buffer_rgba())[..., :3].copy()
             if progress is not None:
                 progress(done, len(frames))
