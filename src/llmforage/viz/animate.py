@@ -9,7 +9,7 @@ waits for its answer and a panel with the event, the action carried out and the 
 Everything is read from a ``Trajectory`` and a decision log (design.md: pictures never drive the
 simulation).  One set of artists is built per animation and only their offsets, colours, segments and
 texts change frame to frame; the static scene is drawn once and blitted back, and so is the decision panel
-between decisions, so a picture costs about 10 to 25 ms (``benchmarks/watch_pictures.py``).
+between decisions, so a picture costs about 10 to 30 ms (``benchmarks/watch_pictures.py``).
 """
 
 from __future__ import annotations
