@@ -62,7 +62,7 @@ def requests_for(rows, seed_index: int = 0) -> list[tuple[str, LLMRequest]]:
             answer_schema(event),
             schema_name(event),
             seed=decision_seed(observation.seed, observation.robot, seed_index),
-            timeout=60.0,
+            timeout=600.0,  # generous: a loaded CI machine must not turn a test into a timeout
         )
         out.append((observation.robot_id, request))
     return out

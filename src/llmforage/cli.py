@@ -148,6 +148,7 @@ def build_policy(
     timeout: float,
     concurrency: int | None,
     replay: Path | None,
+    whitelist: str = "paper",
 ):
     from llmforage.policies import POLICIES, make_policy
 
@@ -164,6 +165,10 @@ def build_policy(
             parse_latency(latency)
         except ValueError as exc:
             raise UsageError(f"--latency: {exc}") from exc
+        from llmforage.decisions import WHITELISTS
+
+        if whitelist not in WHITELISTS:
+            raise UsageError(f"--whitelist = {whitelist!r}; allowed: {', '.join(WHITELISTS)}")
         options: dict[str, Any] = {}
         if model:
             options["model"] = model
@@ -176,6 +181,7 @@ def build_policy(
             latency=latency,
             timeout=timeout,
             concurrency=concurrency,
+            whitelist=whitelist,
         )
     if policy == "replay":
         if replay is None:
@@ -272,8 +278,16 @@ def print_llm_metrics(m: dict[str, Any], console: Console = out) -> None:
         f"infeasible {m.get('infeasible', 0)}, latency mean {m.get('latency_mean_s', 0):.3f} s "
         f"p50 {m.get('latency_p50_s', 0):.3f} s p95 {m.get('latency_p95_s', 0):.3f} s, "
         f"tokens in {m.get('tokens_in', 0)} out {m.get('tokens_out', 0)}, "
-        f"est. cost ${m.get('cost_usd', 0.0):.4f}"
+        f"est. cost ${m.get('cost_usd', 0.0):.4f}; prompt {m.get('prompt_version', '?')}, "
+        f"whitelist {m.get('whitelist', 'paper')}"
     )
+    verdict = m.get("probe")
+    if verdict:
+        tvs = ", ".join(f"{k} {v:.3f}" for k, v in verdict.get("tv", {}).items())
+        console.print(
+            f"probe verdict: [bold]{verdict['verdict']}[/] (TV {tvs}; threshold {verdict['threshold']}, "
+            f"{verdict['calls']} calls, {verdict['method']})"
+        )
 
 
 # --- commands ---------------------------------------------------------------------------------------
@@ -322,6 +336,12 @@ def run(
     ] = "fixed:6.6",
     timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s")] = 30.0,
     concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls")] = None,
+    whitelist: Annotated[
+        str,
+        typer.Option(
+            help="actions offered: paper (the event's full list) or feasible (only those the robot can do)"
+        ),
+    ] = "paper",
     replay: Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")] = None,
     decisions: Annotated[
         Path | None, typer.Option(help="write the LLM decision log here (JSON lines)")
@@ -352,7 +372,7 @@ def run(
         from llmforage.engine.sim import Simulation
 
         Simulation(cfg, [base_seed])
-        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay)
+        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay, whitelist)
         with progress_bar(f"{pol.name} × {trials} trials") as bar:
             task = bar.add_task(f"{pol.name} × {trials} trials", total=1.0)
             result = run_trials(

@@ -112,6 +112,12 @@ class LLMPolicySpec(_PolicyBase):
     timeout: float = Field(30.0, gt=0.0, le=3600.0, description="per-call budget, s")
     concurrency: int | None = Field(None, ge=1, le=4096)
     params: str = "shipped"
+    whitelist: Literal["paper", "feasible"] = Field(
+        "paper", description="paper: the event's full action list; feasible: only what the robot can do"
+    )
+    prompt_version: Literal["v1", "v2-compact"] | None = Field(
+        None, description="system prompt form (default: the backend's own, v2-compact for embedded)"
+    )
 
     @field_validator("latency")
     @classmethod

@@ -18,6 +18,7 @@ from llmforage.decisions.fallback import FallbackReason, fallback_actions, infea
 from llmforage.decisions.log import load_decision_log, save_decision_log
 from llmforage.decisions.observation import (
     ALLOWED_NAMES,
+    WHITELISTS,
     Observation,
     PheromoneSummary,
     Point,
@@ -25,21 +26,27 @@ from llmforage.decisions.observation import (
     robot_id,
 )
 from llmforage.decisions.prompt import (
+    CHOICE_LETTERS,
+    COMPACT_VERSION,
     MAX_RATIONALE_CHARS,
     SYSTEM_PROMPT,
     SYSTEM_PROMPT_VERSION,
     SYSTEM_PROMPTS,
     build_prompt,
+    choice_labels,
     user_message,
 )
 from llmforage.decisions.record import DecisionCounter, DecisionRecord, decision_seed
 
 __all__ = [
     "ALLOWED_NAMES",
+    "CHOICE_LETTERS",
+    "COMPACT_VERSION",
     "MAX_RATIONALE_CHARS",
     "SYSTEM_PROMPT",
     "SYSTEM_PROMPTS",
     "SYSTEM_PROMPT_VERSION",
+    "WHITELISTS",
     "ActionNotAllowedError",
     "AnswerError",
     "AnswerParseError",
@@ -51,6 +58,7 @@ __all__ = [
     "Point",
     "answer_schema",
     "build_prompt",
+    "choice_labels",
     "decision_seed",
     "fallback_actions",
     "infeasible_mask",

@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from llmforage.engine.codes import ALLOWED, Event, RobotState
+from llmforage.engine.codes import ALLOWED, Action, Event, RobotState
 from llmforage.engine.requests import DecisionBatch
 
 #: Digits kept for every real number shown to a model: centimetres and centiseconds are finer than the
@@ -111,9 +111,29 @@ ALLOWED_NAMES: dict[Event, tuple[str, ...]] = {
     event: tuple(action.name for action in actions) for event, actions in ALLOWED.items()
 }
 
+#: Which actions a decision offers (spec/llm-foraging.md, CHOICE ``whitelist``): ``paper`` the event's
+#: whole list, as the paper does; ``feasible`` only those the robot can carry out from its local state
+#: (USE_SITE_FIDELITY needs a remembered site, FOLLOW_PHEROMONE an active pheromone), a documented
+#: deviation that keeps small models from wasting decisions on actions the engine must degrade.
+WHITELISTS = ("paper", "feasible")
 
-def observations_from_batch(batch: DecisionBatch) -> list[Observation]:
-    """One :class:`Observation` per row of ``batch``, in row order.
+
+def allowed_for(event: Event, has_site: bool, pheromones: int, whitelist: str = "paper") -> tuple[str, ...]:
+    names = ALLOWED_NAMES[event]
+    if whitelist == "paper":
+        return names
+    if whitelist != "feasible":
+        raise ValueError(f"whitelist = {whitelist!r}; allowed: {', '.join(WHITELISTS)}")
+    infeasible = set()
+    if not has_site:
+        infeasible.add(Action.USE_SITE_FIDELITY.name)
+    if pheromones <= 0:
+        infeasible.add(Action.FOLLOW_PHEROMONE.name)
+    return tuple(n for n in names if n not in infeasible)
+
+
+def observations_from_batch(batch: DecisionBatch, whitelist: str = "paper") -> list[Observation]:
+    """One :class:`Observation` per row of ``batch``, in row order, offering the ``whitelist``'s actions.
 
     Columns are converted to Python lists once (``tolist``) so building K observations costs K small
     object constructions, not K x 25 numpy scalar look-ups.
@@ -160,7 +180,7 @@ def observations_from_batch(batch: DecisionBatch) -> list[Observation]:
                 position=Point(c["x"], c["y"]),
                 resource_density=float(c["density"]),
                 active_pheromone_count=count,
-                allowed_actions=ALLOWED_NAMES[event],
+                allowed_actions=allowed_for(event, bool(c["has_site"]), count, whitelist),
                 seconds_since_last_pickup=c["since_pickup"],
                 elapsed_search_sec=(
                     c["search_elapsed"] if event is Event.SEARCH_STARVATION_DECISION else None

@@ -1,15 +1,24 @@
-"""The prompt: a versioned system instruction plus the robot's observation as JSON (paper Sec. 4.2).
+"""The prompt: a versioned system instruction plus the robot's observation (paper Sec. 4.2).
 
 spec/llm-foraging.md, "Query and answer": a short system instruction explains the task and the meaning of
 each action; its text is versioned and stored with every result (``SYSTEM_PROMPT_VERSION`` goes into every
 :class:`~llmforage.decisions.record.DecisionRecord`; the text of each version stays in ``SYSTEM_PROMPTS``
 so an old result can always be read against the exact words its model saw). The user message is the
-observation's JSON body and nothing else, so a robot's prompt can only hold its own local state.
+robot's local state and nothing else.
+
+Two released forms:
+
+``v1`` (the paper's): the observation as the paper's JSON body, answered with a JSON object.
+``v2-compact`` (the embedded model's default): one short sentence per fact, the same facts, and the
+    allowed actions as one-letter options (``CHOICE_LETTERS``); the answer is the letter, which a backend
+    that reads token probabilities scores directly (one forward pass per decision, about 35 new tokens
+    instead of 200).  Only for such backends: an API model would have to answer in JSON.
 """
 
 from __future__ import annotations
 
 import json
+import math
 
 from llmforage.decisions.observation import Observation
 
@@ -51,15 +60,71 @@ Answer with one JSON object and nothing else: {{"action": "<one of allowed_actio
 short sentence, at most {MAX_RATIONALE_CHARS} characters>"}}. The action must be exactly one of the \
 allowed_actions listed in the state."""
 
+COMPACT_VERSION = "v2-compact"
+
+#: The one-letter option of each action in the compact prompt.
+CHOICE_LETTERS: dict[str, str] = {
+    "USE_SITE_FIDELITY": "S",
+    "FOLLOW_PHEROMONE": "P",
+    "UNINFORMED_SEARCH": "E",
+    "CONTINUE_SEARCH": "C",
+    "RETURN_FOR_INFO": "R",
+}
+
+_SYSTEM_PROMPT_V2_COMPACT = (
+    "You steer one robot of a foraging swarm: it searches an arena for food and carries it to the nest. "
+    "Reply with the letter of the best option only.\n"
+    "S = go back to your last pickup site (good when it had many items)\n"
+    "P = follow a pheromone trail to food another robot found (good when fresh trails exist)\n"
+    "E = explore in a random direction\n"
+    "C = keep searching where you are\n"
+    "R = give up this search and return to the nest for news (good after a long fruitless search)"
+)
+
 #: Every released version's text; never edit a released entry, add a new version instead.
-SYSTEM_PROMPTS: dict[str, str] = {"v1": _SYSTEM_PROMPT_V1}
+SYSTEM_PROMPTS: dict[str, str] = {"v1": _SYSTEM_PROMPT_V1, COMPACT_VERSION: _SYSTEM_PROMPT_V2_COMPACT}
 
 SYSTEM_PROMPT = SYSTEM_PROMPTS[SYSTEM_PROMPT_VERSION]
 
+_EVENT_TEXT = {
+    "POST_DEPOSIT_DECISION": "Delivered food at the nest.",
+    "CENTRAL_ZONE_ARRIVAL_DECISION": "Back at the nest without food.",
+}
+
 
 def user_message(observation: Observation) -> str:
-    """The observation's JSON body, the only thing in the user turn."""
+    """The observation's JSON body, the only thing in the user turn (``v1``)."""
     return json.dumps(observation.prompt_dict(), separators=(", ", ": "))
+
+
+def compact_user_message(observation: Observation) -> str:
+    """The same facts in short sentences, then the allowed options as letters (``v2-compact``)."""
+    o = observation
+    parts = []
+    if o.elapsed_search_sec is not None:
+        parts.append(f"Searched {o.elapsed_search_sec:.0f} s without food.")
+    else:
+        parts.append(_EVENT_TEXT[o.event_type.name])
+        if o.last_pickup_location is not None:
+            site = o.last_pickup_location
+            distance = math.hypot(site.x - o.position.x, site.y - o.position.y)
+            parts.append(f"Last site: {o.resource_density:.0f} items, {distance:.1f} m away.")
+        else:
+            parts.append("No pickup site yet.")
+    p = o.pheromones
+    if p.count > 0 and p.nearest_distance is not None:
+        parts.append(
+            f"Pheromones: {p.count}, nearest {p.nearest_distance:.1f} m, strongest {p.strongest_weight:.1f}."
+        )
+    else:
+        parts.append("No pheromones.")
+    parts.append("Options: " + " ".join(CHOICE_LETTERS[a] for a in o.allowed_actions) + ". Answer:")
+    return " ".join(parts)
+
+
+def choice_labels(version: str, allowed: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The option letters a ``version`` answer is scored by (None: the answer is JSON)."""
+    return tuple(CHOICE_LETTERS[a] for a in allowed) if version == COMPACT_VERSION else None
 
 
 def build_prompt(observation: Observation, version: str = SYSTEM_PROMPT_VERSION) -> tuple[str, str]:
@@ -70,4 +135,6 @@ def build_prompt(observation: Observation, version: str = SYSTEM_PROMPT_VERSION)
         raise ValueError(
             f"unknown system prompt version {version!r}; known: {sorted(SYSTEM_PROMPTS)}"
         ) from None
+    if version == COMPACT_VERSION:
+        return system, compact_user_message(observation)
     return system, user_message(observation)

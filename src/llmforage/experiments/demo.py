@@ -1,10 +1,13 @@
 """The main job (``make demo``): LLM-Foraging vs GA-CPFA vs rules on one small configuration.
 
 All three policies face the same seeds, so the same layouts (paper Sec. 5).  LLM-Foraging uses the embedded
-offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the paper's fixed 6.6 s latency, and the
-same CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).  Writes a comparison
-table, the operational metrics, a box plot, the initial layout and, for one LLM-Foraging trial with its
-decisions, an animation, the HTML viewer and a pickup -> deposit -> decision snapshot strip.
+offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the paper's fixed 6.6 s latency, the
+``feasible`` whitelist (a robot is only offered actions it can carry out: a documented deviation from the
+paper, which lists every action of the event; a 135M model otherwise spends most decisions on infeasible
+ones) and the same CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).
+Writes a comparison table, the operational metrics with the model's probe verdict, a box plot, the initial
+layout and, for one LLM-Foraging trial with its decisions, an animation, the HTML viewer and a pickup ->
+deposit -> decision snapshot strip.
 """
 
 from __future__ import annotations
@@ -87,7 +90,13 @@ def run_demo(
     llm_records: list = []
     policies: list[tuple[str, dict[str, Any]]] = [("cpfa", {}), ("rules", {})]
     if with_llm:
-        policies.insert(0, ("llm", {"backend_factory": "embedded", "latency": "fixed:6.6"}))
+        policies.insert(
+            0, ("llm", {"backend_factory": "embedded", "latency": "fixed:6.6", "whitelist": "feasible"})
+        )
+        console.print(
+            "LLM-Foraging: embedded model, latency fixed:6.6, whitelist [bold]feasible[/] (only actions the "
+            "robot can carry out are offered; the paper offers the event's full list)"
+        )
     for name, kwargs in policies:
         policy = make_policy(name, **kwargs)
         started = time.perf_counter()
@@ -116,7 +125,10 @@ def run_demo(
     if "llm" in runs and runs["llm"].llm:
         from llmforage.cli import print_llm_metrics
 
-        print_llm_metrics(runs["llm"].llm, console)
+        m = runs["llm"].llm
+        print_llm_metrics(m, console)
+        share = m["infeasible"] / m["decisions"] if m.get("decisions") else 0.0
+        console.print(f"infeasible answers: {m['infeasible']} of {m.get('decisions', 0)} ({share:.0%})")
 
     rows = [
         {

@@ -102,7 +102,7 @@ def run_trials(
     sim = Simulation([cfg] * trials, seeds, record_every=record_every)
     results = sim.run(policy, progress=progress)
     wall = time.perf_counter() - started
-    metrics = policy.metrics() if hasattr(policy, "metrics") else None
+    metrics = policy.run_metrics() if hasattr(policy, "run_metrics") else None
     return RunResult(
         config=cfg,
         policy=getattr(policy, "name", type(policy).__name__),

@@ -79,6 +79,8 @@ def build_policy(spec: dict[str, Any], task: Task):
             latency=spec["latency"],
             timeout=spec["timeout"],
             concurrency=spec.get("concurrency"),
+            whitelist=spec.get("whitelist", "paper"),
+            prompt_version=spec.get("prompt_version"),
         )
         policy.cache = AnswerCache(policy.fingerprint(), task.cached_answers, task.journal)
         return policy
@@ -133,8 +135,8 @@ def execute(task: Task) -> TaskResult:
             by_seed = {row["seed"]: row for row in trials}
             for record in records:
                 by_seed[record.seed]["decisions"].append(record.to_dict())
-        if hasattr(policy, "metrics"):
-            result.llm_metrics = policy.metrics()
+        if hasattr(policy, "run_metrics"):
+            result.llm_metrics = policy.run_metrics()
     except Exception:  # a failed task is recorded with its error and the sweep goes on
         wall = time.perf_counter() - started
         error = traceback.format_exc(limit=20)

@@ -56,6 +56,7 @@ class LLMRequest:
     schema_name: str
     seed: int | None = None  # per-call sampling seed (decision_seed); backends without seeds ignore it
     timeout: float = 30.0
+    choices: tuple[str, ...] | None = None  # option labels aligned with ``allowed`` (compact prompts)
 
 
 @dataclass(frozen=True)

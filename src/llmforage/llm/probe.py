@@ -15,6 +15,12 @@ distributions. The distributions come from the model's token probabilities where
 otherwise. For sampled answers the TV between the two halves of one variant's samples -- same inputs, so
 pure sampling noise -- is reported too, and a factor only counts as reacting when its TV beats both the
 threshold and that noise. A model none of whose factors reacts is flagged ``insensitive``.
+
+The probe always offers the event's full (``paper``) action list, so both variants of a factor have the same
+options and a difference can only come from the model; it asks in the backend's own prompt form (the compact
+option prompt for the embedded model) unless ``prompt_version`` says otherwise.  :func:`quick_verdict` is the
+cheap form every LLM run stores: one call per variant where the backend reports probabilities, else
+``QUICK_SAMPLES`` sampled answers per variant.
 """
 
 from __future__ import annotations
@@ -24,8 +30,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from llmforage.decisions import (
+    SYSTEM_PROMPT_VERSION,
     answer_schema,
     build_prompt,
+    choice_labels,
     decision_seed,
     observations_from_batch,
     schema_name,
@@ -37,6 +45,8 @@ from llmforage.llm.dispatch import CallOutcome, Dispatcher
 from llmforage.llm.registry import create_backend
 
 DEFAULT_THRESHOLD = 0.05
+#: Sampled answers per variant in :func:`quick_verdict` when the backend reports no probabilities.
+QUICK_SAMPLES = 8
 
 
 @dataclass(frozen=True)
@@ -91,6 +101,7 @@ def probe(
     concurrency: int | None = None,
     backend_options: dict[str, Any] | None = None,
     seed: int = 0,
+    prompt_version: str | None = None,
 ) -> dict[str, Any]:
     """Probe how much the backend's decisions move with resource density, pheromones and search time.
 
@@ -105,6 +116,7 @@ def probe(
         if isinstance(backend_factory, str)
         else backend_factory
     )
+    version = prompt_version or getattr(backend, "default_prompt_version", SYSTEM_PROMPT_VERSION)
     dispatcher = Dispatcher(
         concurrency=concurrency or getattr(backend, "default_concurrency", 64), timeout=timeout
     )
@@ -123,7 +135,7 @@ def probe(
                 ]
                 jobs = []
                 for observation in observations_from_batch(synthetic_batch(rows)):
-                    system, user = build_prompt(observation)
+                    system, user = build_prompt(observation, version)
                     client = backend(observation.robot_id)
                     clients.append(client)
                     request = LLMRequest(
@@ -134,6 +146,7 @@ def probe(
                         schema_name=name,
                         seed=decision_seed(seed, observation.robot, 2 * factor_index + variant_index),
                         timeout=timeout,
+                        choices=choice_labels(version, allowed),
                     )
                     jobs.append((client, request))
                 outcomes = dispatcher.run(jobs)
@@ -166,6 +179,7 @@ def probe(
     return {
         **(backend.describe() if hasattr(backend, "describe") else {"backend": str(backend)}),
         "samples": samples,
+        "prompt_version": version,
         "threshold": threshold,
         "method": "+".join(sorted(methods - {"none"})) or "none",
         "factors": factors,
@@ -175,4 +189,29 @@ def probe(
         "unresponsive_factors": [name for name, f in factors.items() if not f["reacts"]],
         "calls": 2 * samples * len(FACTORS),
         "failures": failures,
+    }
+
+
+def quick_verdict(
+    backend: Backend, *, prompt_version: str | None = None, timeout: float = 30.0, seed: int = 0
+) -> dict[str, Any]:
+    """The probe's verdict at the least cost: 6 calls where the backend reports its probabilities,
+    ``6 * QUICK_SAMPLES`` otherwise.  A short JSON-ready summary (no per-factor distributions)."""
+    report = probe(backend, samples=1, timeout=timeout, seed=seed, prompt_version=prompt_version)
+    if report["method"] != "logits":
+        report = probe(
+            backend, samples=QUICK_SAMPLES, timeout=timeout, seed=seed, prompt_version=prompt_version
+        )
+    return {
+        "insensitive": report["insensitive"],
+        "verdict": "insensitive" if report["insensitive"] else "reacts",
+        "max_tv": round(report["max_tv"], 4),
+        "tv": {name: round(f["tv"], 4) for name, f in report["factors"].items()},
+        "unresponsive_factors": report["unresponsive_factors"],
+        "method": report["method"],
+        "samples": report["samples"],
+        "calls": report["calls"],
+        "failures": report["failures"],
+        "prompt_version": report["prompt_version"],
+        "threshold": report["threshold"],
     }

@@ -27,11 +27,14 @@ import numpy as np
 from llmforage.decisions import (
     MAX_RATIONALE_CHARS,
     SYSTEM_PROMPT_VERSION,
+    SYSTEM_PROMPTS,
+    WHITELISTS,
     DecisionCounter,
     DecisionRecord,
     FallbackReason,
     answer_schema,
     build_prompt,
+    choice_labels,
     decision_seed,
     fallback_actions,
     infeasible_mask,
@@ -118,6 +121,10 @@ class PendingDecisions:
         return self._actions
 
 
+#: Probe verdicts by policy fingerprint (model settings + prompt form), shared by a process's policies.
+_VERDICTS: dict[str, dict[str, Any]] = {}
+
+
 class LLMPolicy:
     """Answers decision batches by asking one LLM client per robot.
 
@@ -143,9 +150,11 @@ class LLMPolicy:
         retries: int = 0,
         backend_options: dict[str, Any] | None = None,
         record: bool = True,
-        prompt_version: str = SYSTEM_PROMPT_VERSION,
+        prompt_version: str | None = None,
         max_rationale_chars: int = MAX_RATIONALE_CHARS,
         cache: AnswerCache | None = None,
+        whitelist: str = "paper",
+        probe: bool = True,
     ) -> None:
         self.latency = parse_latency(latency)
         if isinstance(backend_factory, str):
@@ -160,7 +169,16 @@ class LLMPolicy:
         self.timeout = float(timeout)
         self.dispatcher = Dispatcher(concurrency=self.concurrency, timeout=self.timeout, retries=retries)
         self.record = record
-        self.prompt_version = prompt_version
+        # The backend's own prompt form where it has one (the embedded model scores compact options).
+        self.prompt_version = prompt_version or getattr(
+            backend_factory, "default_prompt_version", SYSTEM_PROMPT_VERSION
+        )
+        if self.prompt_version not in SYSTEM_PROMPTS:
+            raise ValueError(f"prompt_version = {self.prompt_version!r}; known: {sorted(SYSTEM_PROMPTS)}")
+        if whitelist not in WHITELISTS:
+            raise ValueError(f"whitelist = {whitelist!r}; allowed: {', '.join(WHITELISTS)}")
+        self.whitelist = whitelist
+        self.probe = bool(probe)
         self.max_rationale_chars = int(max_rationale_chars)
         self.records: list[DecisionRecord] = []
         self.cache = cache
@@ -177,7 +195,7 @@ class LLMPolicy:
         """Send the batch's questions and return at once; ``result()`` waits for the answers."""
         if len(batch) == 0:
             return PendingDecisions(self, batch, [], [], [], [], None, [])
-        observations = observations_from_batch(batch)
+        observations = observations_from_batch(batch, self.whitelist)
         indices = self._counter.assign(batch)
         jobs = []
         for observation, index in zip(observations, indices, strict=True):
@@ -191,6 +209,7 @@ class LLMPolicy:
                 schema_name=name,
                 seed=decision_seed(observation.seed, observation.robot, index),
                 timeout=self.timeout,
+                choices=choice_labels(self.prompt_version, observation.allowed_actions),
             )
             jobs.append((self.client_for(observation.robot, observation.seed), request))
         keys: list[str | None] = [None] * len(jobs)
@@ -328,8 +347,26 @@ class LLMPolicy:
             "cost_usd": cost_usd(self.prices, self._tokens_in, self._tokens_out),
             "latency_model": str(self.latency),
             "prompt_version": self.prompt_version,
+            "whitelist": self.whitelist,
             "cached_answers": self._cached,
         }
+
+    def run_metrics(self) -> dict[str, Any]:
+        """:meth:`metrics` plus, unless ``probe=False``, the probe's verdict (what a run stores)."""
+        return {**self.metrics(), **({"probe": self.verdict()} if self.probe else {})}
+
+    def verdict(self) -> dict[str, Any]:
+        """The cheap probe's verdict for this policy's model and prompt (llm.probe.quick_verdict): does its
+        choice react to density, pheromones and search time at all?  Asked once per model and prompt form
+        in a process, so a sweep's many tasks pay for it once."""
+        key = self.fingerprint()
+        if key not in _VERDICTS:
+            from llmforage.llm.probe import quick_verdict
+
+            _VERDICTS[key] = quick_verdict(
+                self.backend, prompt_version=self.prompt_version, timeout=self.timeout
+            )
+        return _VERDICTS[key]
 
     # -- helpers ---------------------------------------------------------------------------------------
     def _schema(self, allowed: tuple[str, ...]) -> tuple[dict[str, Any], str]:
