@@ -83,7 +83,7 @@ def test_unknown_keyword_argument_is_rejected():
         ({"trial": {"robots": 0}}, "trial.robots", "allowed [1, 10000]"),
         ({"trial": {"duration": 0}}, "trial.duration", "allowed (0, 1e+07]"),
         ({"trial": {"tick": 0.6}}, "trial.tick", "allowed (0, 0.5]"),
-        ({"arena": {"size": 0.5}}, "arena.size", "allowed [1, 200]"),
+        ({"arena": {"size": 0.5}}, "arena.size", "allowed [1, 1000]"),
         ({"resources": {"count": 0}}, "resources.count", "allowed [1, 1e+06]"),
         ({"pheromones": {"threshold": 1.0}}, "pheromones.threshold", "allowed (0, 1)"),
         ({"decisions": {"t_s": 0}}, "decisions.t_s", "allowed (0, 1e+06]"),

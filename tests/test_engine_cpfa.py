@@ -420,11 +420,16 @@ def test_pheromone_capacity_keeps_the_newest():
     )
     rec = Recorder()
     sim, traj = _run([cfg] * 3, [1, 2, 3], rec)
-    life = math.log(1000) / 0.1
+    threshold = cfg.pheromones.threshold
+
+    def alive(laid_at: np.ndarray, t: float) -> np.ndarray:
+        # under the trial's decay clock (the reference's whole-second stamps and 0.5 s updates)
+        return _expected_weights(traj, np.atleast_1d(laid_at), t, 0.1) > threshold
+
     for b, res in enumerate(sim.results()):
         laid = _laid_times(traj, b)
         # A laying drops an active pheromone when the two before it are both still alive.
-        dropped = sum(1 for k in range(2, len(laid)) if laid[k] - laid[k - 2] < life)
+        dropped = sum(1 for k in range(2, len(laid)) if alive(laid[k - 2], laid[k])[0])
         assert res.pheromones_laid == len(laid) and res.pheromones_dropped == dropped > 0
     count = rec.field("pheromone_count")
     assert count.max() == 2
@@ -433,7 +438,8 @@ def test_pheromone_capacity_keeps_the_newest():
             b, t = int(batch.trial[q]), float(batch.time[q])
             recent = _laid_times(traj, b)
             recent = recent[recent <= t + 1e-9][-2:]
-            assert batch.pheromone_count[q] == int(np.sum(t - recent < life))
+            expected = int(alive(recent, t).sum()) if len(recent) else 0
+            assert batch.pheromone_count[q] == expected
 
 
 def test_trajectory_pheromones_respect_capacity():
@@ -459,6 +465,13 @@ def test_follow_pheromone_goes_to_an_active_pheromone(pheromone_run):
             active = traj.pheromones_at(b, ev[i, 0])
             assert nxt[2] == KIND["search"] and nxt[3] == 1.0, "informed search next"
             gap = np.hypot(active[:, 0] - nxt[4], active[:, 1] - nxt[5]).min()
+            if gap > 0.05 and traj.pheromone_clock == 1:
+                # A pheromone laid at a site beyond the forage range (a robot picks up where it stands,
+                # which may be past the range) is an out-of-range target: the robot's own position
+                # replaces it and it searches where it is, at once (BaseController::SetTarget).
+                beyond = np.abs(active[:, :2]).max(axis=1) > traj.forage_half[b] + 1e-9
+                assert beyond.any() and nxt[0] - ev[i, 0] <= 0.1 + 1e-9
+                continue
             assert gap <= (0.05 if traj.pheromone_clock == 1 else preset.safety_distance)
             followed += 1
     assert followed > 30

@@ -165,7 +165,7 @@ def paper_resources(arena_size: float) -> int:
 
 
 class ArenaConfig(Frozen):
-    size: float = Field(8.0, ge=1.0, le=200.0, description="side of the square arena, m")
+    size: float = Field(8.0, ge=1.0, le=1000.0, description="side of the square arena, m")
     wall_clearance: float | None = Field(
         None,
         ge=0.0,

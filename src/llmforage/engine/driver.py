@@ -7,22 +7,26 @@ One engine tick of trial b at time t = tick * dt:
    pauses here and returns them, and resumes after the policy's answers with the rest of the tick (a
    trial whose robot's release time has come before its answer, with a pipelined policy, pauses before
    this logic until the answer is there);
-2. the reference controller senses and avoids (every robot, from the poses at t);
-3. every robot moves through [t, t + dt) (the reference controller event by event inside the tick),
-   bodies are kept apart, the tick's frame is recorded.
+2. the tick's frame is recorded;
+3. every robot senses, moves through [t, t + dt) and touches the others (engine.bodies for the reference
+   controller: three passes that read the others only at their start-of-tick poses).
 
-A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch, and
-trials run in parallel (numba prange) for large batches.
+A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch:
+trials run in parallel (numba prange) for large batches, and the robots of a big trial run in parallel
+inside each pass (``intra``) when the batch has fewer trials than threads; both give the same result as a
+single thread.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from llmforage.engine import controller_continuous, controller_reference
-from llmforage.engine.counters import credit
+from llmforage.engine.bodies import tick_parallel, tick_serial
 from llmforage.engine.cpfa_logic import random_edge_target
 from llmforage.engine.jit import njit, prange
-from llmforage.engine.motion_reference import integrate, sense_and_avoid
-from llmforage.engine.physics import resolve_contact
+from llmforage.engine.motion_reference import N_RAYS
+from llmforage.engine.neighbours import table_mask
 from llmforage.engine.state import (
     CONTINUOUS,
     DEPARTING,
@@ -31,8 +35,10 @@ from llmforage.engine.state import (
     REQ_OUT,
     TRIP_INITIAL,
     WAITING,
-    WHEEL_ZERO,
 )
+
+#: Neighbours kept per robot at first (engine.bodies); a denser crowd grows it.
+NEIGHBOUR_ROOM = 16
 
 
 @njit(cache=True)
@@ -87,29 +93,32 @@ def _answer_due(rb, tr, t):
     return False
 
 
-@njit(inline="always", cache=True)
-def _move_reference(rb, tr, c):
-    n = tr.n_robots
-    sense_and_avoid(rb, n, c, c.dt)
-    for i in range(n):
-        rob = rb[i]
-        if rob.state == WAITING:
-            credit(rob, WHEEL_ZERO, c.dt, 0.0)
-            continue
-        x0 = rob.x
-        y0 = rob.y
-        integrate(rob, tr, c, c.dt)
-        if rob.x != x0 or rob.y != y0:
-            rob.x, rob.y = resolve_contact(rb, n, i, x0, y0, rob.x, rob.y, tr.wall, c.radius)
-
-
 @njit(cache=True)
 def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b):  # fmt: skip
+                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
+                  intra):  # fmt: skip
     rb = robots[b]
     tr = trials[b]
     c = consts[0]
     dt = c.dt
+    # scratch of the bodies' passes (engine.bodies): start-of-tick poses, the spatial hash, pass results
+    n = max(tr.n_robots, 1)
+    mask = table_mask(n)
+    px = np.empty(n)
+    py = np.empty(n)
+    pth = np.empty(n)
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.empty(mask + 2, np.int64)
+    fill = np.empty(mask + 1, np.int64)
+    order = np.empty(n, np.int64)
+    spx = np.empty(n)
+    spy = np.empty(n)
+    cand = np.empty((n, NEIGHBOUR_ROOM + 1), np.int32)
+    ncand = np.empty(n, np.int32)
+    best = np.empty((n, N_RAYS))
+    moved = np.empty(n, np.uint8)
+    clash = np.empty(n, np.uint8)
     while True:
         i = tick[b]
         t = i * dt
@@ -136,7 +145,17 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
         if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
             return
         if c.controller == REFERENCE:
-            _move_reference(rb, tr, c)
+            while True:
+                if intra:
+                    need = tick_parallel(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx,
+                                         spy, mask, cand, ncand, best, moved, clash)  # fmt: skip
+                else:
+                    need = tick_serial(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx,
+                                       spy, mask, cand, ncand, best, moved, clash)  # fmt: skip
+                if need == 0:
+                    break
+                # a denser crowd than the room was made for
+                cand = np.empty((n, need + NEIGHBOUR_ROOM + 1), np.int32)
         else:
             controller_continuous.move(rb, tr, c)
         tick[b] = i + 1
@@ -150,17 +169,20 @@ def advance_parallel(robots, rng, trials, consts, items, ialive, cstart, citems,
     requests (when stop_on_request); trials in parallel."""
     for b in prange(robots.shape[0]):
         advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b)  # fmt: skip
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
+                      False)  # fmt: skip
 
 
 @njit(cache=True)
 def advance_serial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log):  # fmt: skip
+                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
+                   intra):  # fmt: skip
     """As advance_parallel, one trial after another: for small batches, where waking a thread pool on
-    every call costs more than it saves."""
+    every call costs more than it saves; with ``intra`` each big trial's robots run in parallel."""
     for b in range(robots.shape[0]):
         advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b)  # fmt: skip
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
+                      intra)  # fmt: skip
 
 
 __all__ = ["CONTINUOUS", "REFERENCE", "advance_parallel", "advance_serial", "init_robots"]

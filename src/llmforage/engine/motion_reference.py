@@ -18,7 +18,7 @@ range is replaced by the robot's own position and a 37.5 deg right turn starts a
 avoidance (every robot, every tick, every state) clears the stack, pushes a forward of one search step
 and turns away at once by 37.5 deg plus the obstacle's bearing, restarting every tick while the obstacle
 stays in the +-37.5 deg cone.  Proximity is sensed by a ring of 24 rays from the body edge, ``prox_range``
-long; only robots are obstacles.
+long; only robots are obstacles (the ring and the bodies' contacts: engine.bodies).
 
 SURVEYING (after every pickup) runs at every controller instant, as the reference's Surveying() does at
 every tick: it aims at the absolute headings 0, pi/2, pi, 3 pi/2, 2 pi in turn (the reference's 3.14/2
@@ -39,7 +39,6 @@ from llmforage.engine.rng import wrap
 from llmforage.engine.state import (
     RETURNING,
     SURVEYING,
-    WAITING,
     WHEEL_FORWARD,
     WHEEL_TURN,
     WHEEL_ZERO,
@@ -294,71 +293,3 @@ def integrate(rob, tr, c, dt):
                 survey_instant(rob, tr, c)
         elif surveying:
             survey_instant(rob, tr, c)
-
-
-@njit(cache=True)
-def collision_bearing(rb, n, i, c):
-    """The foot-bot proximity ring of robot i: the bearing (rad) of the mean reading vector of 24 rays
-    from the body edge, ``prox_range`` long, each reading exp(-distance to the first robot it hits) or 0;
-    nan when nothing is within range."""
-    xi = rb[i].x
-    yi = rb[i].y
-    ci = math.cos(rb[i].th)
-    si = math.sin(rb[i].th)
-    body = c.radius
-    reach = 2.0 * body + c.prox_range
-    reach2 = reach * reach
-    near = 0
-    for j in range(n):
-        if j != i and (rb[j].x - xi) ** 2 + (rb[j].y - yi) ** 2 < reach2:
-            near += 1
-    if near == 0:
-        return np.nan
-    vx = 0.0
-    vy = 0.0
-    r2 = body * body
-    for k in range(N_RAYS):
-        ux = RAY_COS[k]
-        uy = RAY_SIN[k]
-        best = np.inf
-        for j in range(n):
-            if j == i:
-                continue
-            ox = rb[j].x - xi
-            oy = rb[j].y - yi
-            if ox * ox + oy * oy >= reach2:
-                continue
-            # the other robot's centre in this robot's frame
-            lx = ox * ci + oy * si
-            ly = -ox * si + oy * ci
-            bproj = ux * lx + uy * ly
-            disc = bproj * bproj - (lx * lx + ly * ly - r2)
-            if disc < 0.0:
-                continue
-            root = math.sqrt(disc)
-            far = bproj + root
-            if far < body:
-                continue
-            s = max(bproj - root, body) - body
-            if s <= c.prox_range and s < best:
-                best = s
-        if best < np.inf:
-            reading = math.exp(-best)
-            vx += reading * ux
-            vy += reading * uy
-    if vx == 0.0 and vy == 0.0:
-        return np.nan
-    return math.atan2(vy, vx)
-
-
-@njit(cache=True)
-def sense_and_avoid(rb, n, c, dt):
-    """CollisionDetection() for every moving robot of a trial, from the poses at this tick."""
-    for i in range(n):
-        rob = rb[i]
-        if rob.state == WAITING:
-            continue
-        bearing = collision_bearing(rb, n, i, c)
-        if not np.isnan(bearing) and abs(bearing) <= AVOID_CONE + EPS:
-            avoid(rob, c, bearing)
-            rob.avoid_trigger_t += dt

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from llmforage.config.models import SimConfig
@@ -32,6 +33,20 @@ from llmforage.world.layout import Arena, LayoutError, place_resources, start_po
 #: Batches at least this large step their trials in parallel (numba prange); smaller ones run serially,
 #: since a parallel call costs a thread-pool wake-up that a small batch does not repay.
 PARALLEL_MIN_TRIALS = 8
+#: A batch with fewer trials than threads runs the robots of each trial in parallel (engine.bodies) when a
+#: trial has at least this many robots: below it a tick's work does not repay three thread-pool wake-ups.
+INTRA_MIN_ROBOTS = 256
+
+
+def kernel_choice(n_trials: int, max_robots: int, threads: int, controller: str = "reference") -> str:
+    """``trials`` (trials in parallel), ``robots`` (each trial's robots in parallel) or ``serial``.  Every
+    choice gives the same result; this only decides how fast."""
+    if threads > 1 and n_trials >= max(threads, PARALLEL_MIN_TRIALS):
+        return "trials"
+    if threads > 1 and controller == "reference" and max_robots >= INTRA_MIN_ROBOTS:
+        return "robots" if n_trials < threads else "trials"
+    return "serial"
+
 
 _ALLOWED_TABLE = np.zeros((len(Event), len(Action)), dtype=bool)
 for _event, _actions in ALLOWED.items():
@@ -233,13 +248,19 @@ class Simulation:
                 np.ceil(np.asarray(until, dtype=np.float64) / self.dt - 1e-9).astype(np.int64), self.n_ticks
             )
             stop = np.broadcast_to(stop, (self.n_trials,)).copy()
-        kernel = driver.advance_parallel if self.n_trials >= PARALLEL_MIN_TRIALS else driver.advance_serial
+        choice = kernel_choice(
+            self.n_trials, int(self.trials["n_robots"].max()), numba.get_num_threads(), self.controller
+        )
         while True:
-            kernel(
+            args = (
                 self.robots, self.rng, self.trials, self.consts, self.items, self.ialive, self.cstart,
                 self.citems, self.pher, self.tick, stop, True, self.fr_pose, self.fr_int, self.fr_trial,
                 self.record_every, self.ev, self.ev_n, self.log_events,
             )  # fmt: skip
+            if choice == "trials":
+                driver.advance_parallel(*args)
+            else:
+                driver.advance_serial(*args, choice == "robots")
             batch = self._gather()
             at_stop = (self.tick >= stop) & (self.trials["logic_done"] == 1)
             if len(batch) or np.all(at_stop | (self.trials["awaiting"] == 1)):

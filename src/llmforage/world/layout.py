@@ -108,15 +108,27 @@ def _cluster_offsets(cols: int, items: int, spacing: float) -> np.ndarray:
 # --- placement -------------------------------------------------------------------------------------
 
 
-def _fits(cand: np.ndarray, placed: np.ndarray, min_sep: float, nest_clear: float, forage: float) -> bool:
+def _fits(
+    cand: np.ndarray,
+    boxes: np.ndarray,
+    placed: list[np.ndarray],
+    min_sep: float,
+    nest_clear: float,
+    forage: float,
+) -> bool:
+    """Whether cluster ``cand`` keeps min_sep from every placed item (``placed[k]`` inside ``boxes[k]`` =
+    lo_x, lo_y, hi_x, hi_y), stays off the nest and inside the forage range.  Only clusters whose box
+    meets the candidate's, widened by min_sep, are looked at, so a try costs O(clusters + items nearby)."""
     if np.abs(cand).max() > forage + 1e-12:
         return False
     if (cand * cand).sum(axis=1).min() < nest_clear * nest_clear:
         return False
-    if len(placed):
-        lo = cand.min(axis=0) - min_sep
-        hi = cand.max(axis=0) + min_sep
-        near = placed[np.all((placed >= lo) & (placed <= hi), axis=1)]
+    lo = cand.min(axis=0) - min_sep
+    hi = cand.max(axis=0) + min_sep
+    meets = (boxes[:, 0] <= hi[0]) & (boxes[:, 2] >= lo[0]) & (boxes[:, 1] <= hi[1]) & (boxes[:, 3] >= lo[1])
+    for k in np.flatnonzero(meets):
+        others = placed[k]
+        near = others[np.all((others >= lo) & (others <= hi), axis=1)]
         if len(near):
             d2 = ((cand[:, None, :] - near[None, :, :]) ** 2).sum(-1)
             if d2.min() < min_sep * min_sep:
@@ -129,7 +141,8 @@ def _place_clusters(
 ) -> np.ndarray:
     res = cfg.resources
     nest_clear = arena.nest_radius + res.nest_clearance
-    placed = np.zeros((0, 2))
+    placed: list[np.ndarray] = []
+    boxes = np.empty((len(plan), 4))
     # Larger clusters first: they are the hardest to fit, and rejection sampling fails fastest on them.
     order = sorted(range(len(plan)), key=lambda i: -plan[i][2])
     by_index: dict[int, np.ndarray] = {}
@@ -147,8 +160,9 @@ def _place_clusters(
         for _ in range(res.max_tries):
             anchor = rng.uniform(lo, hi)
             cand = offsets + anchor
-            if _fits(cand, placed, res.min_separation, nest_clear, arena.forage_half):
-                placed = np.concatenate([placed, cand])
+            if _fits(cand, boxes[: len(placed)], placed, res.min_separation, nest_clear, arena.forage_half):
+                boxes[len(placed)] = (*cand.min(axis=0), *cand.max(axis=0))
+                placed.append(cand)
                 by_index[i] = cand
                 break
         else:
