@@ -265,3 +265,32 @@ def test_sweep_refuses_a_store_of_another_experiment(tmp_path):
     res = invoke("sweep", str(exp), "--store", str(store), "--executor", "inline")
     assert res.exit_code == 2 and "--new" in res.output
     assert invoke("sweep", str(exp), "--store", str(store), "--executor", "inline", "--new").exit_code == 0
+
+
+def test_run_preset_is_the_named_configuration_and_options_override_it():
+    result = invoke(
+        "run", "--preset", "swarm-1k", "--duration", "5", "--trials", "1", "--seed", "3", "--json"
+    )
+    assert result.exit_code == 0, result.output
+    cfg = json.loads(result.stdout)["config"]
+    assert (cfg["robot"], cfg["arena"]["size"], cfg["resources"]["count"]) == ("footbot", 25.0, 2500)
+    assert (
+        cfg["trial"]["robots"] == 1000 and cfg["trial"]["duration"] == 5.0 and cfg["trial"]["start"] == "edge"
+    )
+    assert cfg["params"]["p_s"] == pytest.approx(0.504)  # CPFAExample's, not the shipped GA parameters
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--preset", "swarm-2k"), "--preset = 'swarm-2k'; allowed: cpfa-example"),
+        (("--preset", "swarm-1k", "--config", "x.toml"), "--preset and --config"),
+    ],
+)
+def test_run_preset_errors_exit_2(args, message, tmp_path):
+    (tmp_path / "x.toml").write_text("")
+    result = runner.invoke(
+        app, ["run", *args, "--trials", "1"], catch_exceptions=False, env={"COLUMNS": "200"}
+    )
+    assert result.exit_code == 2
+    assert message in result.output

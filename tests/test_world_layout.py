@@ -360,10 +360,33 @@ def test_footbot_grid_start_is_the_cpfa_example():
     assert np.all(poses[:, 2] == 0.0)
 
 
-@pytest.mark.parametrize(("robots", "shape"), [(1, (1, 1)), (4, (2, 2)), (6, (2, 3)), (7, (1, 7)),
-                                               (10, (2, 5)), (24, (4, 6)), (60, (6, 10))])  # fmt: skip
+@pytest.mark.parametrize(("robots", "shape"), [(1, (1, 1)), (3, (1, 3)), (4, (2, 2)), (6, (2, 3)),
+                                               (10, (2, 5)), (24, (4, 6)), (60, (6, 10)), (1000, (25, 40)),
+                                               (10_000, (100, 100))])  # fmt: skip
 def test_grid_shape_is_the_largest_divisor_not_above_the_root(robots, shape):
     assert grid_shape(robots) == shape
+
+
+@pytest.mark.parametrize(("robots", "shape"), [(5, (3, 2)), (7, (3, 3)), (998, (32, 32)), (9973, (100, 100))])
+def test_a_strip_grid_becomes_near_square(robots, shape):
+    # CHOICE (issue 11): a divisor grid with b > 4 a (prime teams, 2 x 499) is replaced by ceil(sqrt(N))
+    # columns and a partly filled last row
+    assert grid_shape(robots) == shape
+
+
+def test_every_team_up_to_ten_thousand_starts_in_a_compact_grid():
+    cfg = SimConfig(robot="footbot", arena=ArenaConfig(size=50.0))
+    preset = cfg.preset
+    arena = Arena.from_config(cfg)
+    for robots in [*range(1, 130), 997, 4999, 9973, 10_000]:
+        a, b = grid_shape(robots)
+        assert a * b >= robots > a * (b - 1) and b <= 4 * a
+        poses = start_poses(preset, robots, arena)
+        assert len(poses) == robots
+        cells = {(round(float(x) / preset.start_spacing, 6), round(float(y) / preset.start_spacing, 6))
+                 for x, y in poses[:, :2]}  # fmt: skip
+        assert len(cells) == robots  # no two robots share a grid point
+        assert np.abs(poses[:, :2]).max() <= (math.isqrt(robots) + 2) * preset.start_spacing
 
 
 @pytest.mark.parametrize("robots", [4, 6, 10])

@@ -101,15 +101,20 @@ def build_config(
     params: Path | None,
     default_params: bool = True,
     controller: str | None = None,
+    preset: str | None = None,
 ) -> SimConfig:
-    base = load_sim_config(config) if config else SimConfig()
-    explicit_count = False
+    from llmforage.config import SIM_PRESETS
+
+    if preset is not None and config is not None:
+        raise UsageError("--preset and --config both name a configuration; give one")
+    if preset is not None and preset not in SIM_PRESETS:
+        raise UsageError(f"--preset = {preset!r}; allowed: {', '.join(SIM_PRESETS)}")
+    base = load_sim_config(config) if config else SIM_PRESETS[preset]() if preset else SimConfig()
+    explicit_count = explicit_params = preset is not None  # a preset's items and parameters are its own
     if config:
         raw = tomllib.loads(Path(config).read_text())
         explicit_count = "count" in raw.get("resources", {})
         explicit_params = "params" in raw
-    else:
-        explicit_params = False
     overrides: dict[str, dict[str, Any]] = {"trial": {}, "arena": {}, "resources": {}}
     if robot is not None:
         overrides["robot"] = robot  # type: ignore[assignment]
@@ -321,6 +326,13 @@ def run(
     tick: TickOpt = None,
     params: ParamsOpt = None,
     controller: ControllerOpt = None,
+    preset: Annotated[
+        str | None,
+        typer.Option(
+            help="a named configuration (cpfa-example, paper-training, swarm-1k, swarm-10k); other options "
+            "override it"
+        ),
+    ] = None,
     trials: Annotated[int, typer.Option(help="number of trials")] = 10,
     seed: Annotated[
         int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")
@@ -363,8 +375,9 @@ def run(
         if record is not None and record_every < 1:
             raise UsageError(f"--record-every = {record_every}; allowed [1, 1000000]")
         cfg = build_config(
-            config, robot, robots, arena, resources, distribution, duration, tick, params, True, controller
-        )
+            config, robot, robots, arena, resources, distribution, duration, tick, params, True, controller,
+            preset,
+        )  # fmt: skip
         base_seed = draw_seed() if seed is None else seed
         if base_seed < 0:
             raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")

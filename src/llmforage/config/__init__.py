@@ -20,10 +20,15 @@ from llmforage.config.models import (
 )
 from llmforage.config.presets import (
     SHIPPED_PARAMS,
+    SIM_PRESETS,
+    SWARM_PRESETS,
+    constant_density_swarm,
     footbot_example,
     paper_cell,
     paper_grid,
     paper_training_cell,
+    swarm,
+    swarm_preset,
 )
 
 __all__ = [
@@ -33,6 +38,8 @@ __all__ = [
     "PARAM_NAMES",
     "ROBOT_PRESETS",
     "SHIPPED_PARAMS",
+    "SIM_PRESETS",
+    "SWARM_PRESETS",
     "ArenaConfig",
     "CPFAParams",
     "ConfigError",
@@ -42,6 +49,7 @@ __all__ = [
     "RobotPreset",
     "SimConfig",
     "TrialConfig",
+    "constant_density_swarm",
     "footbot_example",
     "format_validation_error",
     "load_params",
@@ -51,5 +59,7 @@ __all__ = [
     "paper_grid",
     "paper_resources",
     "paper_training_cell",
+    "swarm",
+    "swarm_preset",
     "validate",
 ]

@@ -198,6 +198,11 @@ class TrialConfig(Frozen):
     duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds")
     tick: float = Field(0.1, gt=0.0, le=0.5, description="integration step, s; must divide 0.5 s")
     seed: int | None = Field(None, ge=0, le=2**63 - 1)
+    start: Literal["nest", "edge"] = Field(
+        "nest",
+        description="reference controller's first target: nest (CPFA-ARGoS: every robot first drives to the "
+        "nest centre) or edge (CHOICE for swarms: each robot starts on its first edge target)",
+    )
 
     @field_validator("tick")
     @classmethod

@@ -1,4 +1,5 @@
-"""Named configurations: the paper's 36-cell grid, its GA training cell, the CPFAExample foot-bot setup.
+"""Named configurations: the paper's 36-cell grid, its GA training cell, the CPFAExample foot-bot setup,
+and swarms of foot-bots beyond the paper (issue 11: ``swarm-1k``, ``swarm-10k``).
 
 Paper Sec. 5: robots {4, 6, 8, 10} x arena {6, 8, 10} m (64/128/256 resources) x {clustered, powerlaw,
 random}, 1200 s trials; the GA trained on 6 robots / 128 / powerlaw / 8 x 8 m with 720 s trials.
@@ -6,6 +7,8 @@ random}, 1200 s trials; the GA trained on 6 robots / 128 / powerlaw / 8 x 8 m wi
 
 from __future__ import annotations
 
+import math
+from functools import partial
 from pathlib import Path
 
 from llmforage.config.models import (
@@ -13,6 +16,7 @@ from llmforage.config.models import (
     PAPER_RESOURCES,
     ArenaConfig,
     CPFAParams,
+    PheromoneConfig,
     ResourceConfig,
     SimConfig,
     TrialConfig,
@@ -57,5 +61,50 @@ def footbot_example(duration: float = 1800.0, **trial: object) -> SimConfig:
         trial=TrialConfig(robots=6, duration=duration, **trial),
     )
 
+
+def swarm(robots: int, arena: float, items: int, duration: float = 1800.0, **trial: object) -> SimConfig:
+    """A foot-bot swarm with the CPFAExample parameters and powerlaw items; room for two pheromones per
+    robot (CPFA-ARGoS keeps every pheromone; 256 would drop most of a big swarm's trails).
+
+    CHOICE: its robots start on their first edge targets (``trial.start = "edge"``).  With the reference
+    start-up every robot first drives to within 0.05 m of the nest centre, one at a time: 400 foot-bots at
+    this density get none there in 240 s (all DEPARTING, 67 % of the time avoiding), so a swarm would
+    spend its trial queueing.  ``start="nest"`` keeps the reference rule (the team-size curve uses it)."""
+    trial.setdefault("start", "edge")
+    return SimConfig(
+        robot="footbot",
+        arena=ArenaConfig(size=arena),
+        resources=ResourceConfig(count=items, distribution="powerlaw"),
+        params=CPFAParams(),
+        trial=TrialConfig(robots=robots, duration=duration, **trial),
+        pheromones=PheromoneConfig(capacity=max(256, 2 * robots)),
+    )
+
+
+def constant_density_swarm(robots: int, duration: float = 1800.0, **trial: object) -> SimConfig:
+    """N foot-bots at CPFAExample's density: arena 10 * sqrt(N / 6) m, 256 * N / 6 powerlaw items."""
+    return swarm(robots, round(10.0 * math.sqrt(robots / 6.0), 3), round(256 * robots / 6), duration, **trial)
+
+
+#: The swarm presets: (robots, arena side in m, powerlaw items).
+SWARM_PRESETS: dict[str, tuple[int, float, int]] = {
+    "swarm-1k": (1_000, 25.0, 2_500),
+    "swarm-10k": (10_000, 50.0, 10_000),
+}
+
+
+def swarm_preset(name: str, duration: float = 1800.0, **trial: object) -> SimConfig:
+    if name not in SWARM_PRESETS:
+        raise ValueError(f"preset = {name!r}; allowed: {', '.join(SIM_PRESETS)}")
+    robots, arena, items = SWARM_PRESETS[name]
+    return swarm(robots, arena, items, duration, **trial)
+
+
+#: Every named single configuration (``llmforage run --preset NAME``).
+SIM_PRESETS = {
+    "cpfa-example": footbot_example,
+    "paper-training": paper_training_cell,
+    **{name: partial(swarm_preset, name) for name in SWARM_PRESETS},
+}
 
 GRIDS = {"paper": paper_grid}

@@ -44,8 +44,9 @@ NEIGHBOUR_ROOM = 16
 @njit(cache=True)
 def init_robots(robots, rng, trials, c):
     """Start-up: every robot DEPARTING, uninformed, on its initial trip.  The reference controller heads
-    for the origin first (p_s is off until its first edge target); the continuous one for a random
-    search location drawn from the robot's own stream."""
+    for the origin first (p_s is off until its first edge target), unless the trial starts on edge targets
+    (trial.start = "edge", a CHOICE for swarms that would queue for the nest centre); the continuous one
+    for a random search location drawn from the robot's own stream."""
     for b in range(robots.shape[0]):
         tr = trials[b]
         for r in range(tr.n_robots):
@@ -63,7 +64,7 @@ def init_robots(robots, rng, trials, c):
             rob.first_exit_t = NEVER
             rob.first_edge_t = NEVER
             rob.sh = rob.th
-            if c.controller == REFERENCE:
+            if c.controller == REFERENCE and tr.start_edge == 0:
                 rob.tx = 0.0
                 rob.ty = 0.0
             else:

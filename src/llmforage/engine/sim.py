@@ -198,6 +198,7 @@ class Simulation:
             tr["n_items"] = n
             tr["left"] = n
             tr["n_robots"] = cfg.trial.robots
+            tr["start_edge"] = int(cfg.trial.start == "edge")
             for name, value in zip(S.PARAM_FIELDS, cfg.params.as_array(), strict=True):
                 tr[name] = value
             cx = ((pts[:, 0] + half) / cell).astype(np.int64)

@@ -164,6 +164,7 @@ TRIAL = np.dtype(
         ("ncx", "i8"),
         ("n_items", "i8"),
         ("n_robots", "i8"),
+        ("start_edge", "i8"),  # 1: the reference controller's robots start on an edge target (trial.start)
         ("deposited", "i8"),
         ("left", "i8"),
         ("laid", "i8"),

@@ -249,11 +249,24 @@ def place_resources(cfg: SimConfig, rng: np.random.Generator, arena: Arena | Non
     return DISTRIBUTION_REGISTRY[cfg.resources.distribution](cfg, arena, rng)
 
 
+#: A divisor grid more elongated than this (b > GRID_ASPECT * a) is replaced by a near-square one.
+GRID_ASPECT = 4
+
+
 def grid_shape(robots: int) -> tuple[int, int]:
-    """(along x, along y) of the foot-bot start grid: a is the largest divisor of N not above sqrt(N)
-    (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, cpfa-reference-mechanics.md)."""
+    """(along x, along y) of the start grid: a is the largest divisor of N not above sqrt(N), so the grid
+    is full (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, cpfa-reference-mechanics.md).
+
+    CHOICE (issue 11): where that grid is a strip (b > 4 a: a prime N, or 2 x 499 for 998), it would
+    reach far from the nest, past the walls of any arena for a big prime team, so the grid is near-square
+    instead: a = ceil(sqrt(N)) columns, b = ceil(N / a) rows, the last row partly filled (it is still
+    centred as a full row would be).  Every N from 1 to 10,000 fits a square of side sqrt(N) + 1 cells."""
     a = max(d for d in range(1, math.isqrt(robots) + 1) if robots % d == 0)
-    return a, robots // a
+    b = robots // a
+    if b > GRID_ASPECT * a:
+        a = math.isqrt(robots - 1) + 1 if robots > 1 else 1
+        b = -(-robots // a)
+    return a, b
 
 
 def start_poses(preset: RobotPreset, robots: int, arena: Arena) -> np.ndarray:
