@@ -81,13 +81,13 @@ def test_every_failure_maps_to_its_reason(dispatcher):
         FallbackReason.TRANSPORT,
         FallbackReason.PARSE,
         FallbackReason.NOT_ALLOWED,
-        FallbackReason.TRANSPORT,
+        FallbackReason.BACKEND_ERROR,  # not a transport failure: a broken backend, counted apart
     ]
     assert outcomes[0].action is Action.FOLLOW_PHEROMONE and outcomes[0].rationale == "ok"
     assert outcomes[0].tokens_in == 10 and outcomes[0].tokens_out == 5
     assert outcomes[1].latency_s >= 0.3 and outcomes[1].raw_answer is None
     assert outcomes[5].raw_answer == "not json"  # kept for the record
-    assert "a bug" in outcomes[7].error
+    assert outcomes[7].error == "RuntimeError: a bug in some backend"
 
 
 def test_concurrency_is_bounded_and_order_kept():

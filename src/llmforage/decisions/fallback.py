@@ -3,7 +3,9 @@
 On timeout (30 s), transport error, parse error, or an action outside the whitelist the robot takes the
 CPFA parameter-driven choice for that event -- the cascade at the nest, the vanilla give-up odds
 1 - (1 - p_r)^(T_q / 0.5 s) at starvation -- which is exactly :func:`llmforage.engine.cascade.cascade_actions`
-for that row; every fallback is counted by its reason.
+for that row; every fallback is counted by its reason.  A client that fails in a way that is none of these
+(an exception that is not a timeout or a transport failure: a backend bug, an unreadable SDK object) is
+``backend_error``, counted apart so a broken backend is not mistaken for a flaky network.
 
 An answer can also be *allowed but infeasible* (FOLLOW_PHEROMONE with no pheromone, USE_SITE_FIDELITY with no
 remembered site, spec CHOICE). The engine's ``apply`` degrades it to UNINFORMED_SEARCH; a policy only counts
@@ -29,6 +31,13 @@ class FallbackReason(StrEnum):
     TRANSPORT = "transport"
     PARSE = "parse"
     NOT_ALLOWED = "not_allowed"
+    BACKEND_ERROR = "backend_error"
+
+
+#: Reasons that mean the call got no answer from the model at all (what the circuit breaker counts).
+NO_ANSWER_REASONS = frozenset(
+    {FallbackReason.TIMEOUT, FallbackReason.TRANSPORT, FallbackReason.BACKEND_ERROR}
+)
 
 
 def fallback_actions(batch: DecisionBatch) -> Actions:

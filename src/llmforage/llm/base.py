@@ -12,7 +12,9 @@ dispatcher maps failures to fallback reasons without importing any SDK.
 
 from __future__ import annotations
 
+import re
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -31,6 +33,15 @@ class MissingAPIKeyError(BackendConfigError):
 
 class LLMError(Exception):
     """A call failed without an answer."""
+
+
+class EndpointError(LLMError):
+    """The model's endpoint cannot serve a run: unreachable, not an OpenAI-compatible server, refusing every
+    request or every structured-output mode.  Raised by the preflight, before any trial."""
+
+
+class CircuitOpenError(LLMError):
+    """So many calls got no answer that the run stops, rather than report CPFA fallbacks as LLM results."""
 
 
 class LLMTimeoutError(LLMError):
@@ -68,6 +79,29 @@ class LLMReply:
     latency_s: float  # wall-clock seconds of the call
     action: str | None = None  # the chosen action's name, when the backend picked it directly
     action_probs: dict[str, float] | None = None
+
+
+#: Error text kept with a decision (log, results store) is cut to this many characters.
+MAX_ERROR_CHARS = 500
+REDACTED = "[redacted]"
+_SECRET_PATTERNS = (
+    re.compile(r"()\bsk-[A-Za-z0-9_\-]{8,}"),  # OpenAI-style keys
+    re.compile(r"(?i)(bearer\s+)[A-Za-z0-9._\-~+/=]{8,}"),  # an Authorization header echoed back
+    re.compile(r"(?i)(api[_-]?key[\"']?\s*[:=]\s*[\"']?)[^\s\"',;}]{4,}"),  # api_key=..., "api-key": "..."
+)
+
+
+def redact(text: str, secrets: Iterable[str | None] = ()) -> str:
+    """``text`` without the given secrets (an API key a server echoed in its error) or anything shaped like
+    a key, cut to :data:`MAX_ERROR_CHARS`: error text is stored with every decision."""
+    for secret in secrets:
+        if secret and len(secret) >= 4 and secret != "EMPTY":
+            text = text.replace(secret, REDACTED)
+    for pattern in _SECRET_PATTERNS:
+        text = pattern.sub(lambda match: match.group(1) + REDACTED, text)
+    if len(text) > MAX_ERROR_CHARS:
+        text = text[: MAX_ERROR_CHARS - 1] + "…"
+    return text
 
 
 @runtime_checkable
@@ -111,3 +145,16 @@ class Backend:
     def describe(self) -> dict[str, Any]:
         """What a results store needs to say which model answered."""
         return {"backend": self.name, "model": self.model}
+
+    def preflight(self, timeout: float = 30.0) -> dict[str, Any]:
+        """Check, before the first trial, that the backend can answer; raise :class:`EndpointError` if not.
+
+        Returns what was found (for the run's output).  An in-process backend has nothing to reach: it was
+        checked when it was built."""
+        return {"checked": False, "why": "in-process backend, checked when it was built"}
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()

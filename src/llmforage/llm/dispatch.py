@@ -5,11 +5,18 @@ outside the whitelist the robot falls back, and the controller never stalls. The
 *every* job into a :class:`CallOutcome` -- an action, or a :class:`FallbackReason` -- within its budget:
 
 - asyncio clients (``acomplete``) run concurrently under a semaphore (default 64 in flight);
-- blocking clients (``complete``, the CPU-bound embedded model) run on a thread pool of ``concurrency``
-  workers; their budget starts when a worker takes the call, so queueing behind other robots' calls (an
-  artefact of running on few cores, not of the robot's own model) is not charged to the robot;
+- blocking clients (``complete``, the CPU-bound embedded model) run on worker threads, at most
+  ``concurrency`` calls at once; their budget starts when a worker takes the call, so queueing behind other
+  robots' calls (an artefact of running on few cores, not of the robot's own model) is not charged to the
+  robot.  A thread cannot be cancelled, so a call that overruns its budget keeps its thread until it
+  returns; the pool has spare threads for such calls (``spare_workers``), so the next batch's calls start
+  at once.  Should every spare be held too, a call that no worker takes within its budget times out: an
+  overrunning call can never stall later batches for longer than their own budgets;
 - retries (default none) happen only for transport errors and only inside the remaining budget, so a
-  retried call can never take longer than an unretried timeout.
+  retried call can never take longer than an unretried timeout;
+- a client's exception that is neither a timeout nor a transport failure is ``backend_error``;  error text
+  is stored with secrets redacted and cut short, and a raw answer longer than
+  :data:`MAX_RAW_ANSWER_CHARS` is stored cut (the parser reads all of it).
 
 The event loop lives in one background thread for the dispatcher's lifetime: SDK clients keep pooled
 connections bound to the loop that opened them, so every batch must run on the same loop.  ``submit``
@@ -31,9 +38,12 @@ from typing import Any
 from llmforage.decisions.answer import AnswerError, parse_answer
 from llmforage.decisions.fallback import FallbackReason
 from llmforage.engine.codes import Action
-from llmforage.llm.base import LLMReply, LLMRequest, LLMTimeoutError, LLMTransportError
+from llmforage.llm.base import LLMReply, LLMRequest, LLMTimeoutError, LLMTransportError, redact
 
 logger = logging.getLogger(__name__)
+
+#: A model's answer is stored (decision log, results store, answer cache) cut to this many characters.
+MAX_RAW_ANSWER_CHARS = 4000
 
 
 @dataclass(frozen=True)
@@ -54,18 +64,25 @@ class CallOutcome:
 
 class Dispatcher:
     def __init__(
-        self, concurrency: int = 64, timeout: float = 30.0, retries: int = 0, retry_backoff: float = 0.05
+        self,
+        concurrency: int = 64,
+        timeout: float = 30.0,
+        retries: int = 0,
+        retry_backoff: float = 0.05,
+        spare_workers: int | None = None,
     ) -> None:
         if concurrency < 1:
             raise ValueError(f"concurrency must be >= 1, not {concurrency}")
-        if not timeout > 0:
-            raise ValueError(f"timeout must be > 0 s, not {timeout}")
+        if not 0 < timeout < float("inf"):
+            raise ValueError(f"timeout must be > 0 s and finite, not {timeout}")
         if retries < 0:
             raise ValueError(f"retries must be >= 0, not {retries}")
         self.concurrency = int(concurrency)
         self.timeout = float(timeout)
         self.retries = int(retries)
         self.retry_backoff = float(retry_backoff)
+        # threads for blocking calls that overran their budget and still run (default: as many again)
+        self.spare_workers = max(1, int(concurrency if spare_workers is None else spare_workers))
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._executor: concurrent.futures.ThreadPoolExecutor | None = None
@@ -84,8 +101,10 @@ class Dispatcher:
 
     def _pool(self) -> concurrent.futures.ThreadPoolExecutor:
         if self._executor is None:
+            # The semaphore admits `concurrency` calls; the spare threads serve calls admitted while
+            # overrunning ones still hold theirs (the pool only starts a thread when none is idle).
             self._executor = concurrent.futures.ThreadPoolExecutor(
-                max_workers=self.concurrency, thread_name_prefix="llmforage-llm"
+                max_workers=self.concurrency + self.spare_workers, thread_name_prefix="llmforage-llm"
             )
         return self._executor
 
@@ -148,12 +167,12 @@ class Dispatcher:
                     continue
                 return _failed(FallbackReason.TRANSPORT, error, clock, attempts)
             except Exception as error:
-                # A backend bug must not stall the swarm: it counts as a transport failure and is logged.
+                # A backend bug must not stall the swarm: it is a fallback of its own reason, and logged.
                 logger.warning(
                     "LLM client %s raised %r; falling back", getattr(client, "robot_id", "?"), error
                 )
                 clock.setdefault("start", time.perf_counter())
-                return _failed(FallbackReason.TRANSPORT, error, clock, attempts)
+                return _failed(FallbackReason.BACKEND_ERROR, error, clock, attempts)
             return _answered(reply, request, clock, attempts)
 
     async def _attempt_async(
@@ -173,10 +192,20 @@ class Dispatcher:
             clock.setdefault("start", time.perf_counter())
             return client.complete(replace(request, timeout=budget))
 
-        future = loop.run_in_executor(self._pool(), work)
+        queued = time.perf_counter()
+        work_future = self._pool().submit(work)
+        future = asyncio.wrap_future(work_future, loop=loop)
         # A call that outlives its budget still finishes on its thread; its late error is nobody's to raise.
         future.add_done_callback(lambda done: done.cancelled() or done.exception())
-        await started.wait()
+        try:
+            await asyncio.wait_for(started.wait(), timeout=budget)
+        except TimeoutError:
+            if work_future.cancel():  # never started: every thread is held by calls past their budget
+                clock.setdefault("start", queued)
+                raise LLMTimeoutError(
+                    f"no worker free within the call's budget ({budget:.3g} s): earlier calls overran theirs"
+                ) from None
+            await started.wait()  # it started just now
         # The thread cannot be cancelled; the client honours request.timeout itself, this bounds the wait.
         return await asyncio.wait_for(asyncio.shield(future), timeout=budget)
 
@@ -186,7 +215,15 @@ def _failed(
 ) -> CallOutcome:
     latency = time.perf_counter() - clock.get("start", time.perf_counter())
     message = str(error) or type(error).__name__
-    return CallOutcome(None, "", None, reason, message, latency, attempts=attempts)
+    if reason is FallbackReason.BACKEND_ERROR:
+        message = f"{type(error).__name__}: {message}"
+    return CallOutcome(None, "", None, reason, redact(message), latency, attempts=attempts)
+
+
+def _stored(text: str) -> str:
+    if len(text) <= MAX_RAW_ANSWER_CHARS:
+        return text
+    return f"{text[:MAX_RAW_ANSWER_CHARS]}… [cut: {len(text)} characters in all]"
 
 
 def _answered(reply: LLMReply, request: LLMRequest, clock: dict[str, float], attempts: int) -> CallOutcome:
@@ -197,9 +234,9 @@ def _answered(reply: LLMReply, request: LLMRequest, clock: dict[str, float], att
         return CallOutcome(
             None,
             "",
-            reply.text,
+            _stored(reply.text),
             error.reason,
-            str(error),
+            redact(str(error)),
             latency,
             reply.tokens_in,
             reply.tokens_out,
@@ -208,7 +245,7 @@ def _answered(reply: LLMReply, request: LLMRequest, clock: dict[str, float], att
     return CallOutcome(
         action,
         rationale,
-        reply.text,
+        _stored(reply.text),
         None,
         None,
         latency,
