@@ -21,7 +21,9 @@ from llmforage.llm.base import (
     LLMTimeoutError,
     LLMTransportError,
     MissingAPIKeyError,
+    redact,
 )
+from llmforage.llm.preflight import check_base_url, check_endpoint
 
 
 def require_openai() -> Any:
@@ -72,18 +74,21 @@ def async_client(
     )
 
 
-def map_openai_error(error: BaseException) -> LLMError:
-    """The typed failure an SDK exception stands for (timeout, or transport with the HTTP status)."""
+def map_openai_error(error: BaseException, secrets: tuple[str, ...] = ()) -> LLMError:
+    """The typed failure an SDK exception stands for (timeout, or transport with the HTTP status); the
+    message has ``secrets`` (the API key a server may echo) and key-shaped text redacted."""
     openai = require_openai()
     if isinstance(error, openai.APITimeoutError):
-        return LLMTimeoutError(f"timeout: {error}")
+        return LLMTimeoutError(redact(f"timeout: {error}", secrets))
     if isinstance(error, openai.APIStatusError):
-        return LLMTransportError(f"HTTP {error.status_code}: {error.message}", status=error.status_code)
+        message = redact(f"HTTP {error.status_code}: {error.message}", secrets)
+        return LLMTransportError(message, status=error.status_code)
     if isinstance(error, openai.APIConnectionError):
         cause = error.__cause__
-        return LLMTransportError(f"connection error: {type(cause).__name__ if cause else error}")
+        detail = f"{type(cause).__name__}: {cause}" if cause else str(error)
+        return LLMTransportError(redact(f"connection error: {detail}", secrets))
     if isinstance(error, openai.APIResponseValidationError | openai.APIError):
-        return LLMTransportError(f"bad response: {error}")
+        return LLMTransportError(redact(f"bad response: {error}", secrets))
     raise TypeError(f"not an OpenAI SDK error: {error!r}")
 
 
@@ -113,8 +118,10 @@ class SDKClient(ClientBase):
             response = await self._create(request)
         except Exception as error:
             if is_openai_error(error):
-                raise map_openai_error(error) from error
+                raise map_openai_error(error, (self.backend._api_key,)) from None
             raise
+        if isinstance(response, str | bytes):  # a 200 that is not JSON: an HTML page, a proxy's banner
+            raise LLMTransportError(f"not an OpenAI API response: HTTP 200 with text {response[:60]!r}")
         text, tokens_in, tokens_out = self._read(response)
         reply = LLMReply(text, tokens_in, tokens_out, latency_s=time.perf_counter() - started)
         self.remember(request, reply)
@@ -136,7 +143,7 @@ class SDKBackend(Backend):
 
     def _connect(self, api_key: str, base_url: str | None, timeout: float, max_retries: int) -> None:
         self._api_key = api_key
-        self.base_url = base_url
+        self.base_url = None if base_url is None else check_base_url(base_url)
         self.timeout = float(timeout)
         # The dispatcher owns retries (within the 30 s budget); SDK retries would hide faults and overrun it.
         self.max_retries = int(max_retries)
@@ -145,3 +152,11 @@ class SDKBackend(Backend):
     def __call__(self, robot_id: str) -> SDKClient:
         sdk_client = async_client(self._api_key, self.base_url, self.timeout, self.max_retries, self._tls)
         return self.client_class(robot_id, self, sdk_client)
+
+    def preflight(self, timeout: float = 30.0) -> dict[str, Any]:
+        """One real decision request before any trial (:mod:`llmforage.llm.preflight`)."""
+        return {
+            **check_endpoint(self, timeout),
+            "base_url": self.base_url,
+            "response_format": getattr(self, "response_format", None),
+        }

@@ -44,6 +44,7 @@ class OpenAIResponsesBackend(SDKBackend):
         # The key is resolved now, so a missing key fails before the first trial, not at the first decision.
         self._connect(resolve_api_key(api_key, api_key_env, required=True), base_url, timeout, max_retries)
         self.structured = structured
+        self.response_format = "json_schema" if structured else "text"  # what the preflight reports
         self.prices = prices if prices is not None else model_prices(model)
 
     def describe(self) -> dict[str, Any]:

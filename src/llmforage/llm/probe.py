@@ -14,7 +14,9 @@ distributions. The distributions come from the model's token probabilities where
 (embedded logits mode: exact, so one call per robot suffices) and from ``samples`` sampled answers
 otherwise. For sampled answers the TV between the two halves of one variant's samples -- same inputs, so
 pure sampling noise -- is reported too, and a factor only counts as reacting when its TV beats both the
-threshold and that noise. A model none of whose factors reacts is flagged ``insensitive``.
+threshold and that noise. A model none of whose factors reacts is flagged ``insensitive``.  A probe
+whose calls all failed measured nothing: it raises :class:`~llmforage.llm.base.EndpointError` rather than
+report a dead server as an insensitive model.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from llmforage.decisions import (
 )
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import ALLOWED, Event
-from llmforage.llm.base import Backend, LLMRequest
+from llmforage.llm.base import Backend, EndpointError, LLMRequest
 from llmforage.llm.dispatch import CallOutcome, Dispatcher
 from llmforage.llm.registry import create_backend
 
@@ -100,11 +102,8 @@ def probe(
     """
     if samples < 1:
         raise ValueError(f"probe needs samples >= 1 answers per variant, not {samples}")
-    backend = (
-        create_backend(backend_factory, **(backend_options or {}))
-        if isinstance(backend_factory, str)
-        else backend_factory
-    )
+    owned = isinstance(backend_factory, str)  # built here, so closed here
+    backend = create_backend(backend_factory, **(backend_options or {})) if owned else backend_factory
     dispatcher = Dispatcher(
         concurrency=concurrency or getattr(backend, "default_concurrency", 64), timeout=timeout
     )
@@ -112,6 +111,7 @@ def probe(
     factors: dict[str, Any] = {}
     methods: set[str] = set()
     failures = 0
+    first_error: str | None = None
     try:
         for factor_index, factor in enumerate(FACTORS):
             allowed = tuple(a.name for a in ALLOWED[factor.event])
@@ -138,6 +138,7 @@ def probe(
                     jobs.append((client, request))
                 outcomes = dispatcher.run(jobs)
                 failures += sum(o.reason is not None for o in outcomes)
+                first_error = first_error or next((o.error for o in outcomes if o.error), None)
                 variants[label] = outcomes
             p_low, method_low = _distribution(variants["low"], allowed)
             p_high, method_high = _distribution(variants["high"], allowed)
@@ -162,6 +163,12 @@ def probe(
             }
     finally:
         dispatcher.close(clients)
+        if owned:
+            backend.close()
+    if failures == 2 * samples * len(FACTORS):
+        raise EndpointError(
+            f"every one of the probe's {failures} calls failed (first: {first_error}); nothing was measured"
+        )
     tvs = [f["tv"] for f in factors.values()]
     return {
         **(backend.describe() if hasattr(backend, "describe") else {"backend": str(backend)}),
