@@ -105,7 +105,9 @@ def test_fault_counts_match_over_many_batches(kind, server):
     rng = np.random.default_rng(11)
     faults = list(rng.choice(FAULTS, size=48, p=[0.4, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]))
     server.plan = FaultPlan(sequence=faults)
-    with LLMPolicy(make_backend(kind, server), timeout=TIMEOUT, concurrency=8) as policy:
+    # 60 % faults on purpose: the circuit breaker is off, every fault must still resolve to its fallback
+    policy = LLMPolicy(make_backend(kind, server), timeout=TIMEOUT, concurrency=8, max_failure_rate=1.0)
+    with policy:
         for step in range(3):
             rows = [dict(r, time=100.0 * (step + 1)) for r in mixed_rows(16)]
             actions = policy.decide(synthetic_batch(rows))

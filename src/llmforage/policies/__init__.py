@@ -7,6 +7,7 @@ says whether the engine should fire SEARCH_STARVATION_DECISION (and turn p_r off
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 from typing import Any, Protocol
 
@@ -45,4 +46,10 @@ def uses_starvation(policy: object) -> bool:
     return bool(getattr(policy, "uses_starvation", False))
 
 
-__all__ = ["POLICIES", "Policy", "make_policy", "policy_class", "uses_starvation"]
+def closing(policy: Any) -> contextlib.AbstractContextManager:
+    """``with closing(policy):`` closes a policy that holds something (the LLM policy: its robots'
+    clients, and the backend it built) and does nothing for the others."""
+    return contextlib.closing(policy) if hasattr(policy, "close") else contextlib.nullcontext(policy)
+
+
+__all__ = ["POLICIES", "Policy", "closing", "make_policy", "policy_class", "uses_starvation"]

@@ -13,6 +13,11 @@ spec/llm-foraging.md end to end, for a batch of pending decisions:
 
 With an :class:`~llmforage.llm.cache.AnswerCache` (``cache=``), a question already answered is not sent
 again: its stored answer is replayed with its recorded latency, and the record says it came from the cache.
+
+Failing loudly: ``preflight()`` checks the backend with one real request before any trial (and lets the
+openai-compatible backend negotiate its structured-output mode); a :class:`~llmforage.llm.breaker.
+CircuitBreaker` stops the run (``CircuitOpenError``) when too many calls get no answer.  A policy closes
+what it made: its robots' clients always, the backend too when it built it from a name.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ from llmforage.decisions import (
 from llmforage.engine.codes import Action
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.llm.base import Backend, LLMRequest
+from llmforage.llm.breaker import DEFAULT_MAX_FAILURE_RATE, DEFAULT_WINDOW, CircuitBreaker
 from llmforage.llm.cache import AnswerCache, answer_fingerprint
 from llmforage.llm.dispatch import CallOutcome, Dispatcher
 from llmforage.llm.pricing import cost_usd
@@ -146,8 +152,12 @@ class LLMPolicy:
         prompt_version: str = SYSTEM_PROMPT_VERSION,
         max_rationale_chars: int = MAX_RATIONALE_CHARS,
         cache: AnswerCache | None = None,
+        max_failure_rate: float = DEFAULT_MAX_FAILURE_RATE,
+        failure_window: int = DEFAULT_WINDOW,
     ) -> None:
         self.latency = parse_latency(latency)
+        self.breaker = CircuitBreaker(max_failure_rate, failure_window)
+        self._owns_backend = isinstance(backend_factory, str)  # built here, so closed here
         if isinstance(backend_factory, str):
             backend_factory = create_backend(backend_factory, **(backend_options or {}))
         elif backend_options:
@@ -163,6 +173,9 @@ class LLMPolicy:
         self.prompt_version = prompt_version
         self.max_rationale_chars = int(max_rationale_chars)
         self.records: list[DecisionRecord] = []
+        #: called with each resolved batch's new records (the CLI streams them to the decision log)
+        self.record_sink: Callable[[list[DecisionRecord]], None] | None = None
+        self.preflight_report: dict[str, Any] | None = None
         self.cache = cache
         self._clients: dict[tuple[int, int], Any] = {}
         self._counter = DecisionCounter()
@@ -230,6 +243,7 @@ class LLMPolicy:
         wait = np.array([self.latency.wait(o.latency_s) for o in outcomes], dtype=np.float64)
         infeasible = infeasible_mask(batch, action)
         self._count(outcomes, infeasible, cached)
+        first_new = len(self.records)
         if self.record:
             for row, (observation, index, (_, request), outcome) in enumerate(
                 zip(observations, indices, jobs, outcomes, strict=True)
@@ -247,6 +261,10 @@ class LLMPolicy:
                         cached[row],
                     )
                 )
+        if self.record_sink is not None and len(self.records) > first_new:
+            self.record_sink(self.records[first_new:])
+        # a cached answer was no call: only calls made now tell whether the endpoint still answers
+        self.breaker.record(o.reason for o, hit in zip(outcomes, cached, strict=True) if not hit)
         return Actions(action=action, pheromone=fallback.pheromone.copy(), latency=wait)
 
     # -- robots' clients -------------------------------------------------------------------------------
@@ -271,8 +289,20 @@ class LLMPolicy:
         self._clients.clear()
 
     def close(self) -> None:
+        """Close the robots' clients and the dispatcher, and the backend when this policy built it."""
         self.dispatcher.close(list(self._clients.values()))
         self._clients.clear()
+        if self._owns_backend and hasattr(self.backend, "close"):
+            self._owns_backend = False  # once
+            self.backend.close()
+
+    def preflight(self) -> dict[str, Any]:
+        """Check the backend with one real request before any trial (``EndpointError`` if it cannot serve
+        the run); the openai-compatible backend settles its structured-output mode here."""
+        check = getattr(self.backend, "preflight", None)
+        report = check(self.timeout) if check is not None else {"checked": False}
+        self.preflight_report = report
+        return report
 
     def __enter__(self) -> LLMPolicy:
         return self
@@ -329,6 +359,9 @@ class LLMPolicy:
             "latency_model": str(self.latency),
             "prompt_version": self.prompt_version,
             "cached_answers": self._cached,
+            "response_format": getattr(self.backend, "response_format", None),
+            "preflight": self.preflight_report,
+            "circuit_breaker": self.breaker.describe(),
         }
 
     # -- helpers ---------------------------------------------------------------------------------------
