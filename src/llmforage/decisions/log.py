@@ -14,14 +14,40 @@ from pathlib import Path
 from llmforage.decisions.record import DecisionRecord
 
 
+def _line(record: DecisionRecord) -> str:
+    return json.dumps(record.to_dict(), ensure_ascii=False, allow_nan=False) + "\n"
+
+
 def save_decision_log(records: Iterable[DecisionRecord], path: str | Path, append: bool = False) -> int:
     """Write records to ``path`` (one JSON object per line); returns how many were written."""
-    count = 0
-    with Path(path).open("a" if append else "w", encoding="utf-8") as out:
+    with DecisionLogWriter(path, append=append) as writer:
+        writer.write(records)
+    return writer.count
+
+
+class DecisionLogWriter:
+    """A log written as decisions resolve, each batch flushed: a run stopped by Ctrl-C, SIGTERM, its
+    circuit breaker or a kill keeps every decision it has already paid for."""
+
+    def __init__(self, path: str | Path, append: bool = False) -> None:
+        self.path = Path(path)
+        self._out = self.path.open("a" if append else "w", encoding="utf-8")
+        self.count = 0
+
+    def write(self, records: Iterable[DecisionRecord]) -> None:
         for record in records:
-            out.write(json.dumps(record.to_dict(), ensure_ascii=False, allow_nan=False) + "\n")
-            count += 1
-    return count
+            self._out.write(_line(record))
+            self.count += 1
+        self._out.flush()
+
+    def close(self) -> None:
+        self._out.close()
+
+    def __enter__(self) -> DecisionLogWriter:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
 
 
 def load_decision_log(path: str | Path) -> list[DecisionRecord]:

@@ -9,7 +9,8 @@ it cost (latency, tokens). It is also the unit of a replayable decision log (:mo
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+import math
+from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -48,15 +49,69 @@ class DecisionRecord:
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> DecisionRecord:
+        """A record from its JSON form, every field checked (a log is input: a replay hands its actions and
+        waits to the engine), so a bad one fails here with the field's name and allowed values."""
+        if not isinstance(row, dict):
+            raise ValueError(f"a decision record is a JSON object, not {type(row).__name__}")
         names = {f.name for f in fields(cls)}
         unknown = set(row) - names
         if unknown:
             raise ValueError(f"decision record has unknown fields {sorted(unknown)}")
+        required = {f.name for f in fields(cls) if f.default is MISSING}
+        missing = required - set(row)
+        if missing:
+            raise ValueError(f"decision record lacks fields {sorted(missing)}")
+        for name, value in row.items():
+            _check_field(name, value)
         return cls(**row)
 
     @property
     def key(self) -> tuple[int, int, int]:
         return (self.seed, self.robot, self.decision_index)
+
+
+_COUNTS = {"trial": 0, "robot": 0, "decision_index": 0, "pheromone": -1, "tokens_in": 0, "tokens_out": 0}
+_SECONDS = ("sim_time", "latency_s", "wait_s")
+_TEXTS = ("robot_id", "prompt_version", "prompt", "rationale", "backend", "model")
+_OPTIONAL_TEXTS = ("raw_answer", "error")
+_FLAGS = ("infeasible", "cached")
+
+
+def _check_field(name: str, value: Any) -> None:
+    from llmforage.decisions.fallback import FallbackReason
+    from llmforage.engine.codes import Action, Event
+
+    def bad(allowed: str) -> ValueError:
+        return ValueError(f"{name} = {value!r}; allowed {allowed}")
+
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    if name in _COUNTS:
+        if not is_int or value < _COUNTS[name]:
+            raise bad(f"an integer >= {_COUNTS[name]}")
+    elif name == "seed":
+        if not is_int or not 0 <= value < 2**63:
+            raise bad("an integer in [0, 2^63)")
+    elif name in _SECONDS:
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if not number or not math.isfinite(value) or value < 0:
+            raise bad("a finite number of seconds >= 0")
+    elif name == "event":
+        if value not in Event.__members__:
+            raise bad(f"one of {', '.join(Event.__members__)}")
+    elif name == "action":
+        if value not in Action.__members__:
+            raise bad(f"one of {', '.join(Action.__members__)}")
+    elif name == "fallback":
+        if value is not None and value not in {r.value for r in FallbackReason}:
+            raise bad(f"null or one of {', '.join(r.value for r in FallbackReason)}")
+    elif name in _TEXTS:
+        if not isinstance(value, str):
+            raise bad("a string")
+    elif name in _OPTIONAL_TEXTS:
+        if value is not None and not isinstance(value, str):
+            raise bad("null or a string")
+    elif name in _FLAGS and not isinstance(value, bool):
+        raise bad("true or false")
 
 
 def decision_seed(seed: int, robot: int, decision_index: int) -> int:
