@@ -3,13 +3,20 @@
 Trial i of a run with base seed s has seed s + i, so two policies run with the same base seed face the
 same layouts and robot streams (paper Sec. 5: "trials draw from seed lists").  An unseeded run draws its
 base seed from fresh entropy and records it.
+
+A run that is stopped -- Ctrl-C, SIGTERM (:func:`terminate_on_sigterm`), or an LLM policy's circuit
+breaker -- raises :class:`RunInterrupted` carrying the partial result: every trial's counts at the
+simulated time reached, marked ``interrupted``, so what was paid for is not lost.
 """
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import statistics
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,9 +27,34 @@ from llmforage.engine.sim import Simulation, TrialResult
 from llmforage.engine.trajectory import Trajectory
 from llmforage.policies import uses_starvation
 
+#: Seeds (base seed + trial index) stay within [0, MAX_SEED] (they are stored as 64-bit integers).
+MAX_SEED = 2**62
+
 
 def draw_seed() -> int:
     return int(np.random.SeedSequence().entropy % (2**62))
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C's KeyboardInterrupt."""
+
+
+@contextlib.contextmanager
+def terminate_on_sigterm() -> Iterator[None]:
+    """While inside, SIGTERM raises :class:`Terminated` (so a run can save what it has), then the old
+    handler is back.  Outside the main thread, where signals cannot be handled, it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def raise_terminated(signum: int, _frame: object) -> None:
+        raise Terminated(f"signal {signal.Signals(signum).name}")
+
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def trial_seeds(base_seed: int, trials: int) -> list[int]:
@@ -74,6 +106,31 @@ class RunResult:
         return out
 
 
+class RunInterrupted(BaseException):
+    """A run stopped before its end; ``partial`` holds every trial's counts so far, ``cause`` why.
+
+    A BaseException, like the KeyboardInterrupt it often stands for, so no ``except Exception`` on the
+    way up swallows a user's Ctrl-C."""
+
+    def __init__(self, cause: BaseException, partial: RunResult) -> None:
+        super().__init__(str(cause) or type(cause).__name__)
+        self.cause = cause
+        self.partial = partial
+
+    @property
+    def reason(self) -> str:
+        return interruption_reason(self.cause)
+
+
+def interruption_reason(cause: BaseException) -> str:
+    """``SIGTERM``, ``SIGINT`` or the exception's name (``CircuitOpenError``)."""
+    if isinstance(cause, Terminated):
+        return "SIGTERM"
+    if isinstance(cause, KeyboardInterrupt):
+        return "SIGINT"
+    return type(cause).__name__
+
+
 def prepare_config(cfg: SimConfig, policy: object) -> SimConfig:
     """LLM-Foraging's starvation event replaces p_r; the CPFA keeps p_r (spec/llm-foraging.md)."""
     starvation = uses_starvation(policy)
@@ -100,7 +157,16 @@ def run_trials(
     seeds = trial_seeds(base_seed, trials)
     started = time.perf_counter()
     sim = Simulation([cfg] * trials, seeds, record_every=record_every)
-    results = sim.run(policy, progress=progress)
+    try:
+        results = sim.run(policy, progress=progress)
+    except Exception as error:
+        from llmforage.llm.base import CircuitOpenError
+
+        if not isinstance(error, CircuitOpenError):
+            raise
+        raise RunInterrupted(error, _partial(sim, cfg, policy, base_seed, started, error)) from error
+    except KeyboardInterrupt as interrupt:
+        raise RunInterrupted(interrupt, _partial(sim, cfg, policy, base_seed, started, interrupt)) from None
     wall = time.perf_counter() - started
     metrics = policy.metrics() if hasattr(policy, "metrics") else None
     return RunResult(
@@ -112,4 +178,27 @@ def run_trials(
         llm=metrics,
         trajectory=sim.trajectory() if record_every > 0 else None,
         profile=sim.profile() if profile else None,
+    )
+
+
+def _partial(
+    sim: Simulation, cfg: SimConfig, policy: object, base_seed: int, started: float, cause: BaseException
+) -> RunResult:
+    """The counts every trial had when the run stopped (no trajectory or profile: they would be cut)."""
+    reached = float(sim.tick.min()) * sim.dt
+    return RunResult(
+        config=cfg,
+        policy=getattr(policy, "name", type(policy).__name__),
+        base_seed=int(base_seed),
+        trials=sim.results(),
+        wall_time_s=time.perf_counter() - started,
+        llm=policy.metrics() if hasattr(policy, "metrics") else None,
+        extra={
+            "interrupted": {
+                "reason": interruption_reason(cause),
+                "message": str(cause) or type(cause).__name__,
+                "sim_time_reached_s": reached,
+                "duration_s": cfg.trial.duration,
+            }
+        },
     )
