@@ -1,8 +1,15 @@
-"""The ``llmforage`` command line (typer): run, layout, animate, snapshots, view, tune, probe, demo.
+"""The ``llmforage`` command line (typer): run, layout, animate, snapshots, view, tune, sweep, probe, demo.
 
 Bad input (an unknown key, a value out of range, a layout that cannot fit, an unknown policy or backend, a
-recording or decision log that does not load or does not belong together) prints one clear message naming
-the field, exits with code 2 and writes nothing.
+recording or decision log that does not load or does not belong together, an output path that cannot be
+written) prints one clear message naming the value and its allowed range, exits with code 2 and writes
+nothing: every check comes before any work.  Exit codes:
+
+- 2: bad input;
+- 3: the model's endpoint failed its preflight (unreachable, not OpenAI-compatible, refusing every
+  structured-output mode), or the circuit breaker stopped a run whose calls got no answers (the decision
+  log and the counts so far are written);
+- 130 / 143: stopped by Ctrl-C / SIGTERM (the decision log and the counts so far are written).
 """
 
 from __future__ import annotations
@@ -48,42 +55,75 @@ err = Console(stderr=True, soft_wrap=True)
 DEFAULT_PARAMS = SHIPPED_PARAMS
 
 
+EXIT_USAGE = 2
+EXIT_ENDPOINT = 3
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+#: All trials of a run are one engine batch in memory (about 60 kB each, more when recorded).
+MAX_TRIALS = 10_000
+
+
 class UsageError(ValueError):
     """Bad command-line input that is not a config field (a latency spec, a missing file)."""
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     from llmforage.experiments.store import StoreMismatchError
+    from llmforage.llm.base import BackendConfigError
+    from llmforage.policies.replay import ReplayMismatchError
+    from llmforage.tuning.ga import CheckpointError
 
-    errors: list[type[BaseException]] = [
+    return (
         ConfigError,
         LayoutError,
         UsageError,
         ValidationError,
         StoreMismatchError,
-    ]
-    try:
-        from llmforage.llm.base import BackendConfigError
-
-        errors.append(BackendConfigError)
-    except ImportError:  # pragma: no cover - the llm layer always ships
-        pass
-    return tuple(errors)
+        BackendConfigError,
+        ReplayMismatchError,
+        CheckpointError,
+    )
 
 
-def fail(message: str) -> None:
+def fail(message: str, code: int = EXIT_USAGE) -> None:
     err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
-    raise typer.Exit(code=2)
+    raise typer.Exit(code=code)
 
 
 def guarded(fn):
-    """Run a command body; user errors become one message and exit code 2."""
+    """Run a command body; user errors become one message and exit code 2, an LLM endpoint that cannot
+    serve the run exit code 3."""
+    from llmforage.llm.base import CircuitOpenError, EndpointError
+
     try:
         return fn()
     except _user_errors() as exc:
         if isinstance(exc, ValidationError):
             fail(format_validation_error(exc, SimConfig))
         fail(str(exc))
+    except EndpointError as exc:
+        fail(f"LLM endpoint: {exc}", EXIT_ENDPOINT)
+    except CircuitOpenError as exc:
+        fail(str(exc), EXIT_ENDPOINT)
+
+
+def check_range(
+    name: str, value: float, low: float, high: float, *, low_open: bool = False, unit: str = ""
+) -> None:
+    """``value`` within [low, high] (or (low, high]) and finite, else a UsageError naming both."""
+    inside = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not inside:
+        shown = f"{value:g}" if isinstance(value, float) else str(value)
+        left = "(" if low_open else "["
+        raise UsageError(f"{name} = {shown}; allowed {left}{low:g}, {high:g}]{unit}")
+
+
+def check_seed(name: str, seed: int, trials: int = 1) -> None:
+    """Seeds ``seed .. seed + trials - 1`` within [0, 2^62]: they are stored as 64-bit integers."""
+    from llmforage.experiments.runner import MAX_SEED
+
+    if not 0 <= seed <= MAX_SEED - (trials - 1):
+        extra = f" - {trials - 1} (the last trial's seed is seed + trials - 1)" if trials > 1 else ""
+        raise UsageError(f"{name} = {seed}; allowed [0, 2^62{extra}]")
 
 
 # --- configuration from options -------------------------------------------------------------------
@@ -105,8 +145,9 @@ def build_config(
     base = load_sim_config(config) if config else SimConfig()
     explicit_count = False
     if config:
-        raw = tomllib.loads(Path(config).read_text())
-        explicit_count = "count" in raw.get("resources", {})
+        raw = tomllib.loads(Path(config).read_text(encoding="utf-8"))  # load_sim_config read it already
+        resources_table = raw.get("resources", {})
+        explicit_count = isinstance(resources_table, dict) and "count" in resources_table
         explicit_params = "params" in raw
     else:
         explicit_params = False
@@ -139,6 +180,49 @@ def build_config(
     return cfg
 
 
+#: --response-format values (llm.openai_chat.RESPONSE_FORMATS has the wire formats each may become).
+RESPONSE_FORMAT_CHOICES = ("auto", "json_schema", "json_object", "text")
+
+
+def backend_options(
+    backend: str, model: str | None, base_url: str | None, response_format: str = "auto"
+) -> dict[str, Any]:
+    """The options of an LLM backend from the command line, each checked (exit 2) before it is built."""
+    from llmforage.llm.preflight import check_base_url
+    from llmforage.llm.registry import backend_names
+
+    if backend not in backend_names():
+        raise UsageError(f"--backend = {backend!r}; allowed: {', '.join(backend_names())}")
+    if response_format not in RESPONSE_FORMAT_CHOICES:
+        raise UsageError(
+            f"--response-format = {response_format!r}; allowed: {', '.join(RESPONSE_FORMAT_CHOICES)}"
+        )
+    options: dict[str, Any] = {}
+    if model:
+        options["model"] = model
+    if base_url:
+        if backend == "embedded":
+            raise UsageError(
+                f"--base-url = {base_url!r}: the embedded backend runs in-process and takes none"
+            )
+        options["base_url"] = check_base_url(base_url, "--base-url")
+    if response_format != "auto":
+        if backend != "openai-compatible":
+            raise UsageError(
+                f"--response-format = {response_format!r}: only the openai-compatible backend negotiates its "
+                "format (openai always sends json_schema; embedded reads token probabilities)"
+            )
+        options["response_format"] = response_format
+    return options
+
+
+def check_llm_settings(timeout: float, concurrency: int | None, max_failure_rate: float) -> None:
+    check_range("--timeout", timeout, 0.0, 3600.0, low_open=True, unit=" s")
+    if concurrency is not None:
+        check_range("--concurrency", concurrency, 1, 4096)
+    check_range("--max-failure-rate", max_failure_rate, 0.0, 1.0)
+
+
 def build_policy(
     policy: str,
     backend: str | None,
@@ -148,27 +232,24 @@ def build_policy(
     timeout: float,
     concurrency: int | None,
     replay: Path | None,
+    response_format: str = "auto",
+    max_failure_rate: float = 0.5,
+    replay_seeds: list[int] | None = None,
 ):
     from llmforage.policies import POLICIES, make_policy
 
     if policy not in POLICIES:
         raise UsageError(f"--policy = {policy!r}; allowed: {', '.join(sorted(POLICIES))}")
     if policy == "llm":
-        from llmforage.llm.registry import backend_names
         from llmforage.policies.llm import parse_latency
 
         backend = backend or "embedded"
-        if backend not in backend_names():
-            raise UsageError(f"--backend = {backend!r}; allowed: {', '.join(backend_names())}")
+        check_llm_settings(timeout, concurrency, max_failure_rate)
         try:
             parse_latency(latency)
         except ValueError as exc:
             raise UsageError(f"--latency: {exc}") from exc
-        options: dict[str, Any] = {}
-        if model:
-            options["model"] = model
-        if base_url:
-            options["base_url"] = base_url
+        options = backend_options(backend, model, base_url, response_format)
         return make_policy(
             "llm",
             backend_factory=backend,
@@ -176,14 +257,39 @@ def build_policy(
             latency=latency,
             timeout=timeout,
             concurrency=concurrency,
+            max_failure_rate=max_failure_rate,
         )
     if policy == "replay":
-        if replay is None:
-            raise UsageError("--policy replay needs --replay DECISIONS.jsonl (a decision log of an LLM run)")
-        if not replay.is_file():
-            raise UsageError(f"--replay {replay}: no such file")
-        return make_policy("replay", records=replay)
+        return make_policy("replay", records=load_replay(replay, replay_seeds))
     return make_policy(policy)
+
+
+def load_replay(path: Path | None, seeds: list[int] | None = None) -> list:
+    """The records of a decision log to replay, each checked, and holding decisions of the run's seeds."""
+    from llmforage.decisions.log import load_decision_log
+
+    if path is None:
+        raise UsageError("--policy replay needs --replay DECISIONS.jsonl (a decision log of an LLM run)")
+    if not path.is_file():
+        raise UsageError(f"--replay {path}: no such file")
+    try:
+        records = load_decision_log(path)
+    except UnicodeDecodeError:
+        raise UsageError(f"--replay {path}: not a decision log (not UTF-8 text)") from None
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--replay {path}: {exc}") from None
+    if not records:
+        raise UsageError(f"--replay {path}: holds no decision records (write one with: run --decisions FILE)")
+    if seeds is not None:
+        logged = sorted({r.seed for r in records})
+        if not set(seeds) & set(logged):
+            shown = ", ".join(map(str, logged[:5])) + (", ..." if len(logged) > 5 else "")
+            raise UsageError(
+                f"--replay {path}: holds decisions of trial seeds {shown}, none of this run's "
+                f"({seeds[0]}..{seeds[-1]}); replay it with --seed {logged[0]} --trials {len(logged)} "
+                "and the recorded run's configuration"
+            )
+    return records
 
 
 def progress_bar(description: str, enabled: bool = True) -> Progress:
@@ -200,7 +306,7 @@ def progress_bar(description: str, enabled: bool = True) -> Progress:
 
 
 def print_run(result, console: Console = out) -> None:
-    table = Table(title=f"{result.policy} on {result.config.label()} ({result.config.robot})")
+    table = Table(title=escape(f"{result.policy} on {result.config.label()} ({result.config.robot})"))
     table.add_column("trial", justify="right")
     table.add_column("seed", justify="right")
     table.add_column("deposited", justify="right")
@@ -212,6 +318,14 @@ def print_run(result, console: Console = out) -> None:
         f"deposited: mean {s['mean']:.2f} ± {s['sd']:.2f} (sd), n = {s['n']}, "
         f"min {s['min']}, max {s['max']}; wall {result.wall_time_s:.1f} s"
     )
+    stopped = result.extra.get("interrupted")
+    if stopped:
+        console.print(
+            f"interrupted ({stopped['reason']}) at t = {stopped['sim_time_reached_s']:.1f} s of "
+            f"{stopped['duration_s']:g} s: the counts above are those reached so far",
+            markup=False,
+            highlight=False,
+        )
     if result.llm:
         print_llm_metrics(result.llm, console)
 
@@ -265,14 +379,40 @@ def print_profile(profile: dict[str, Any], console: Console = out) -> None:
 
 
 def print_llm_metrics(m: dict[str, Any], console: Console = out) -> None:
+    """One paragraph of operational metrics; model names and other user text are printed as text."""
     fb = m.get("fallbacks", {})
+    cost = m.get("cost_usd")
+    priced = (
+        f"est. cost ${cost:.4f}" if cost is not None else f"cost unknown (no price for {m.get('model')!r})"
+    )
+    wire = f", response format {m['response_format']}" if m.get("response_format") else ""
     console.print(
-        f"LLM ({m.get('backend', '?')} {m.get('model', '')}): {m.get('calls', 0)} calls, "
+        f"LLM ({m.get('backend', '?')} {m.get('model', '')}{wire}): {m.get('calls', 0)} calls, "
         f"fallbacks {m.get('fallbacks_total', 0)} ({', '.join(f'{k} {v}' for k, v in fb.items())}), "
         f"infeasible {m.get('infeasible', 0)}, latency mean {m.get('latency_mean_s', 0):.3f} s "
         f"p50 {m.get('latency_p50_s', 0):.3f} s p95 {m.get('latency_p95_s', 0):.3f} s, "
-        f"tokens in {m.get('tokens_in', 0)} out {m.get('tokens_out', 0)}, "
-        f"est. cost ${m.get('cost_usd', 0.0):.4f}"
+        f"tokens in {m.get('tokens_in', 0)} out {m.get('tokens_out', 0)}, {priced}",
+        markup=False,
+        highlight=False,
+    )
+    if m.get("circuit_breaker"):
+        console.print(f"circuit breaker: {m['circuit_breaker']}", markup=False, highlight=False)
+
+
+def preflight_line(report: dict[str, Any]) -> str | None:
+    """What the preflight found, for stderr (None for an in-process backend: nothing was asked)."""
+    if not report.get("checked"):
+        return None
+    refused = report.get("refused_formats") or {}
+    also = f" ({', '.join(f'{mode} refused' for mode in refused)})" if refused else ""
+    answer = (
+        f"answered {report['answer_action']}"
+        if report.get("answer_valid")
+        else f"answer unusable ({report.get('answer_problem')})"
+    )
+    return (
+        f"LLM endpoint {report.get('base_url') or 'API'}: ok in {report.get('latency_s', 0):.2f} s, "
+        f"structured output {report.get('response_format')}{also}, {answer}"
     )
 
 
@@ -320,8 +460,20 @@ def run(
     latency: Annotated[
         str, typer.Option(help="fixed:<seconds> (default fixed:6.6, the paper's mean), measured or none")
     ] = "fixed:6.6",
-    timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s")] = 30.0,
-    concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls")] = None,
+    timeout: Annotated[float, typer.Option(help="per-call LLM timeout, s, in (0, 3600]")] = 30.0,
+    concurrency: Annotated[int | None, typer.Option(help="concurrent LLM calls, 1 to 4096")] = None,
+    response_format: Annotated[
+        str,
+        typer.Option(
+            help="openai-compatible structured output: auto (negotiated), json_schema, json_object, text"
+        ),
+    ] = "auto",
+    max_failure_rate: Annotated[
+        float,
+        typer.Option(
+            help="stop when more than this share of the last 20 LLM calls got no answer, 0 to 1 (1: never)"
+        ),
+    ] = 0.5,
     replay: Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")] = None,
     decisions: Annotated[
         Path | None, typer.Option(help="write the LLM decision log here (JSON lines)")
@@ -336,56 +488,99 @@ def run(
     """Run trials of one configuration and print deposits per trial and mean ± sd."""
 
     def body() -> None:
-        from llmforage.experiments.runner import draw_seed, run_trials
+        from llmforage.engine.sim import Simulation
+        from llmforage.experiments.runner import (
+            RunInterrupted,
+            draw_seed,
+            run_trials,
+            terminate_on_sigterm,
+            trial_seeds,
+        )
+        from llmforage.policies import closing
 
-        if trials < 1:
-            raise UsageError(f"--trials = {trials}; allowed [1, 100000]")
-        if record is not None and record_every < 1:
-            raise UsageError(f"--record-every = {record_every}; allowed [1, 1000000]")
+        check_range("--trials", trials, 1, MAX_TRIALS)
+        if record is not None:
+            check_range("--record-every", record_every, 1, 1_000_000)
+            check_output(record, (".npz",), "a trajectory", "--record")
+        if decisions is not None:
+            check_output(decisions, None, "a decision log", "--decisions")
+        if seed is not None:
+            check_seed("--seed", seed, trials)
         cfg = build_config(
             config, robot, robots, arena, resources, distribution, duration, tick, params, True, controller
         )
-        base_seed = draw_seed() if seed is None else seed
-        if base_seed < 0:
-            raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
+        # A config file's [trial] seed is the base seed when --seed is not given; it is not a field of the
+        # trials themselves (trial i has seed base + i), so it leaves the config.
+        configured = cfg.trial.seed
+        if configured is not None:
+            cfg = cfg.model_copy(update={"trial": cfg.trial.model_copy(update={"seed": None})})
+        base_seed = seed if seed is not None else configured if configured is not None else draw_seed()
+        check_seed("--seed" if seed is not None else "[trial] seed", base_seed, trials)
         # One trial's layout first (milliseconds): a layout that cannot fit fails before a model is loaded.
-        from llmforage.engine.sim import Simulation
-
         Simulation(cfg, [base_seed])
-        pol = build_policy(policy, backend, model, base_url, latency, timeout, concurrency, replay)
-        with progress_bar(f"{pol.name} × {trials} trials") as bar:
-            task = bar.add_task(f"{pol.name} × {trials} trials", total=1.0)
-            result = run_trials(
-                cfg,
-                pol,
-                trials,
-                base_seed,
-                record_every=record_every if record else 0,
-                progress=lambda f: bar.update(task, completed=f),
-                profile=profile,
-            )
+        pol = build_policy(
+            policy, backend, model, base_url, latency, timeout, concurrency, replay, response_format,
+            max_failure_rate, trial_seeds(base_seed, trials),
+        )  # fmt: skip
+        stopped: RunInterrupted | None = None
+        with closing(pol):
+            if hasattr(pol, "preflight"):
+                told = preflight_line(pol.preflight())
+                if told and not as_json:
+                    err.print(told, markup=False, highlight=False)
+            log = open_decision_log(decisions, pol)
+            try:
+                with terminate_on_sigterm(), progress_bar(f"{pol.name} × {trials} trials") as bar:
+                    task = bar.add_task(f"{pol.name} × {trials} trials", total=1.0)
+                    result = run_trials(
+                        cfg,
+                        pol,
+                        trials,
+                        base_seed,
+                        record_every=record_every if record else 0,
+                        progress=lambda f: bar.update(task, completed=f),
+                        profile=profile,
+                    )
+            except RunInterrupted as interrupted:
+                stopped, result = interrupted, interrupted.partial
+            finally:
+                if log is not None:
+                    log.close()
         if record is not None and result.trajectory is not None:
             result.trajectory.save(record)
             result.extra["trajectory"] = str(record)
-        if decisions is not None and getattr(pol, "records", None) is not None:
-            from llmforage.decisions.log import save_decision_log
-
-            save_decision_log(pol.records, decisions)
+        if log is not None:
             result.extra["decision_log"] = str(decisions)
-        if hasattr(pol, "close"):
-            pol.close()
         if as_json:
             sys.stdout.write(json.dumps(result.as_dict()) + "\n")
         else:
             print_run(result)
             if result.profile is not None:
                 print_profile(result.profile)
-            if record is not None:
-                out.print(f"trajectory: {record}")
-            if decisions is not None:
-                out.print(f"decision log: {decisions}")
+            for what in ("trajectory", "decision_log"):
+                if what in result.extra:
+                    out.print(
+                        f"{what.replace('_', ' ')}: {result.extra[what]}", markup=False, highlight=False
+                    )
+        if stopped is not None:
+            code = EXIT_SIGNAL.get(stopped.reason, EXIT_ENDPOINT)
+            kept = f"; decisions so far in {decisions}" if log is not None else ""
+            fail(f"run stopped ({stopped.reason}): {stopped}{kept}", code)
 
     guarded(body)
+
+
+def open_decision_log(path: Path | None, policy):
+    """The decision log, written batch by batch as the policy's decisions resolve (None without a path or
+    for a policy that keeps no records)."""
+    if path is None or getattr(policy, "records", None) is None:
+        return None
+    from llmforage.decisions.log import DecisionLogWriter
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    log = DecisionLogWriter(path)
+    policy.record_sink = log.write
+    return log
 
 
 @app.command()
@@ -395,7 +590,9 @@ def layout(
     robots: RobotsOpt = None,
     arena: ArenaOpt = None,
     resources: ResourcesOpt = None,
-    seed: Annotated[int, typer.Option(help="trial seed whose layout is drawn")] = 0,
+    seed: Annotated[
+        int | None, typer.Option(help="trial seed whose layout is drawn (default: [trial] seed, else 0)")
+    ] = None,
     out_path: Annotated[Path, typer.Option("--out", help="PNG file to write")] = Path("layout.png"),
 ) -> None:
     """Write a PNG of the initial arena for each distribution (walls, nest, robots, resources; Fig. 3)."""
@@ -403,14 +600,19 @@ def layout(
     def body() -> None:
         from llmforage.viz.layout import plot_layouts
 
+        check_output(out_path, (".png",), "a layout picture")
+        if seed is not None:
+            check_seed("--seed", seed)
         cfgs = {
             d: build_config(
                 config, robot, robots, arena, resources, d, None, None, None, default_params=False
             )
             for d in DISTRIBUTIONS
         }
-        path = plot_layouts(cfgs, seed, out_path)
-        out.print(f"layout: {path}")
+        configured = next(iter(cfgs.values())).trial.seed
+        drawn = seed if seed is not None else configured if configured is not None else 0
+        path = plot_layouts(cfgs, drawn, out_path)
+        out.print(f"layout: {path}", markup=False, highlight=False)
 
     guarded(body)
 
@@ -470,18 +672,47 @@ def decisions_of_trial(traj, trial: int, log: Path | None):
     return placed
 
 
-def check_output(path: Path, suffixes: tuple[str, ...], what: str) -> Path:
-    """Refuse an output path before anything is rendered: a wrong suffix, a folder, an unwritable place."""
-    if path.suffix.lower() not in suffixes:
-        raise UsageError(f"--out {path}: {what} must be a {' or '.join(suffixes)} file")
+def check_output(path: Path, suffixes: tuple[str, ...] | None, what: str, option: str = "--out") -> Path:
+    """Refuse an output path before any work: a wrong suffix, a folder, an unwritable place."""
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} {path}: {what} must be a {' or '.join(suffixes)} file")
     if path.is_dir():
-        raise UsageError(f"--out {path}: is a folder")
-    parent = path.parent.resolve()
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise UsageError(f"--out {path}: cannot write under {parent}")
+        raise UsageError(f"{option} {path}: is a folder, not a file")
+    if path.exists():
+        try:
+            with path.open("ab"):  # appends nothing: the file stays as it is
+                pass
+        except OSError as exc:
+            why = exc.strerror or exc
+            raise UsageError(f"{option} {path}: exists and cannot be written ({why})") from None
+    writable_ancestor(path.parent, option, path)
     return path
+
+
+def check_folder(path: Path, option: str = "--out") -> Path:
+    """An output folder that exists and can be written, or that can be made (nothing is made now)."""
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path}: is a file, not a folder")
+    writable_ancestor(path, option, path)
+    return path
+
+
+def writable_ancestor(folder: Path, option: str, path: Path) -> None:
+    """The nearest existing folder on the way to ``path`` takes a new file (tried with a temporary file,
+    removed at once: permission bits say nothing to root, nor about /proc or a read-only mount)."""
+    import tempfile
+
+    folder = folder.resolve()
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise UsageError(f"{option} {path}: cannot write under {folder} (a file, not a folder)")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".llmforage-", dir=folder)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write under {folder} ({exc.strerror or exc})") from None
+    os.close(handle)
+    os.unlink(probe)
 
 
 def size_label(path: Path) -> str:
@@ -672,6 +903,19 @@ def tune(
 
         if preset != "paper":
             raise UsageError(f"--preset = {preset!r}; allowed: paper")
+        check_range("--workers", workers, 1, 4096)
+        check_folder(out_dir)
+        if seed is not None:
+            check_seed("--seed", seed)
+        if not per_config:
+            if resume and checkpoint is None:
+                raise UsageError("--resume needs --checkpoint FILE (the checkpoint of the run to continue)")
+            if checkpoint is not None:
+                check_output(checkpoint, None, "a checkpoint", "--checkpoint")
+                if resume and checkpoint.exists():
+                    from llmforage.tuning.ga import load_checkpoint
+
+                    load_checkpoint(checkpoint)  # a file that is no checkpoint fails now, not after a GA
         overrides = {
             k: v
             for k, v in {
@@ -724,7 +968,6 @@ def tune(
         else:
             training = paper_training_cell(duration=settings.duration)
         evaluator = make_evaluator(training)
-        out_dir.mkdir(parents=True, exist_ok=True)
         with progress_bar("GA") as bar:
             task = bar.add_task("GA generations", total=settings.generations)
 
@@ -736,6 +979,7 @@ def tune(
                 )
 
             result = run_ga(settings, evaluator, checkpoint=checkpoint, resume=resume, progress=report)
+        out_dir.mkdir(parents=True, exist_ok=True)
         params_path = write_params_file(
             out_dir / "ga_cpfa.toml", result, settings, training.model_dump(mode="json")
         )
@@ -789,6 +1033,7 @@ def sweep(
         loaded = load_experiment(experiment)
         plan_check(loaded)
         path = store or Path("runs") / f"{loaded.spec.experiment.name}.sqlite"
+        check_output(path, None, "a results store", "--store")
         runner_ = make_executor(executor, workers, ray_address)
         try:
             with sweep_progress(not as_json) as (bar, task):
@@ -802,6 +1047,10 @@ def sweep(
         if as_json:
             sys.stdout.write(json.dumps(asdict(summary)) + "\n")
             return
+        for name, report in (summary.preflight or {}).items():
+            told = preflight_line(report)
+            if told:
+                out.print(f"{name}: {told}", markup=False, highlight=False)
         out.print(
             f"{summary.trials - summary.trials_failed} of {summary.trials} trials in {summary.store} "
             f"({summary.trials_done_before} already there, {summary.tasks_skipped} of {summary.tasks} tasks "
@@ -906,24 +1155,31 @@ def probe(
     backend: Annotated[str, typer.Option(help="LLM backend")] = "embedded",
     model: Annotated[str | None, typer.Option(help="model name or GGUF path")] = None,
     base_url: Annotated[str | None, typer.Option(help="OpenAI-compatible base URL")] = None,
-    samples: Annotated[int, typer.Option(help="samples per input variation (sampling backends)")] = 8,
-    threshold: Annotated[float, typer.Option(help="flag a model whose choices move less than this")] = 0.05,
+    samples: Annotated[int, typer.Option(help="samples per input variation, 1 to 10000")] = 8,
+    threshold: Annotated[
+        float, typer.Option(help="flag a model whose choices move less than this, 0 to 1")
+    ] = 0.05,
+    timeout: Annotated[float, typer.Option(help="per-call timeout, s, in (0, 3600]")] = 30.0,
+    response_format: Annotated[
+        str, typer.Option(help="structured output (openai-compatible): auto, json_schema, json_object, text")
+    ] = "auto",
     as_json: Annotated[bool, typer.Option("--json", help="print JSON only")] = False,
 ) -> None:
     """Measure how much a model's decisions move with its inputs; flag a model that barely reacts."""
 
     def body() -> None:
         from llmforage.llm.probe import probe as run_probe
-        from llmforage.llm.registry import backend_names, create_backend
+        from llmforage.llm.registry import create_backend
 
-        if backend not in backend_names():
-            raise UsageError(f"--backend = {backend!r}; allowed: {', '.join(backend_names())}")
-        options: dict[str, Any] = {}
-        if model:
-            options["model"] = model
-        if base_url:
-            options["base_url"] = base_url
-        report = run_probe(create_backend(backend, **options), samples=samples, threshold=threshold)
+        check_range("--samples", samples, 1, 10_000)
+        check_range("--threshold", threshold, 0.0, 1.0)
+        check_range("--timeout", timeout, 0.0, 3600.0, low_open=True, unit=" s")
+        options = backend_options(backend, model, base_url, response_format)
+        with create_backend(backend, **options) as built:
+            told = preflight_line(built.preflight(timeout))
+            if told and not as_json:
+                err.print(told, markup=False, highlight=False)
+            report = run_probe(built, samples=samples, threshold=threshold, timeout=timeout)
         if as_json:
             sys.stdout.write(json.dumps(report, default=str) + "\n")
             return
@@ -935,8 +1191,8 @@ def probe(
 @app.command()
 def demo(
     out_dir: Annotated[Path, typer.Option("--out", help="output folder")] = Path("out/demo"),
-    trials: Annotated[int, typer.Option(help="trials per policy")] = 3,
-    duration: Annotated[float, typer.Option(help="simulated seconds per trial")] = 300.0,
+    trials: Annotated[int, typer.Option(help="trials per policy, 1 to 1000")] = 3,
+    duration: Annotated[float, typer.Option(help="simulated seconds per trial, (0, 100000]")] = 300.0,
     seed: Annotated[int, typer.Option(help="base seed")] = 2026,
     llm: Annotated[bool, typer.Option(help="include LLM-Foraging with the embedded model")] = True,
 ) -> None:
@@ -944,6 +1200,11 @@ def demo(
 
     def body() -> None:
         from llmforage.experiments.demo import run_demo
+
+        check_range("--trials", trials, 1, 1000)
+        check_range("--duration", duration, 0.0, 100_000.0, low_open=True, unit=" s")
+        check_seed("--seed", seed, trials)
+        check_folder(out_dir)
 
         run_demo(out_dir, trials=trials, duration=duration, seed=seed, with_llm=llm, console=out, err=err)
 

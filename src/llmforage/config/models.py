@@ -197,7 +197,7 @@ class TrialConfig(Frozen):
     robots: int = Field(6, ge=1, le=10_000)
     duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds")
     tick: float = Field(0.1, gt=0.0, le=0.5, description="integration step, s; must divide 0.5 s")
-    seed: int | None = Field(None, ge=0, le=2**63 - 1)
+    seed: int | None = Field(None, ge=0, le=2**62, description="base seed of a run (trial i: seed + i)")
 
     @field_validator("tick")
     @classmethod

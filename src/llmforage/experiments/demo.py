@@ -21,7 +21,7 @@ from rich.table import Table
 from llmforage.config import DISTRIBUTIONS, CPFAParams, SimConfig, load_params, paper_cell
 from llmforage.config.models import TrialConfig
 from llmforage.experiments.runner import RunResult, run_trials
-from llmforage.policies import make_policy
+from llmforage.policies import closing, make_policy
 
 DEMO_ROBOTS = 4
 DEMO_ARENA = 6.0
@@ -89,19 +89,17 @@ def run_demo(
     if with_llm:
         policies.insert(0, ("llm", {"backend_factory": "embedded", "latency": "fixed:6.6"}))
     for name, kwargs in policies:
-        policy = make_policy(name, **kwargs)
         started = time.perf_counter()
         err.print(f"running {name} …")
         record_every = 10 if name == "llm" or (name == "cpfa" and not with_llm) else 0
-        runs[name] = run_trials(cfg, policy, trials, seed, record_every=record_every)
-        err.print(f"  {name}: {time.perf_counter() - started:.1f} s")
-        if name == "llm":
-            from llmforage.decisions.log import save_decision_log
+        with closing(make_policy(name, **kwargs)) as policy:
+            runs[name] = run_trials(cfg, policy, trials, seed, record_every=record_every)
+            if name == "llm":
+                from llmforage.decisions.log import save_decision_log
 
-            llm_records = list(policy.records)
-            save_decision_log(llm_records, out_dir / "llm_decisions.jsonl")
-        if hasattr(policy, "close"):
-            policy.close()
+                llm_records = list(policy.records)
+                save_decision_log(llm_records, out_dir / "llm_decisions.jsonl")
+        err.print(f"  {name}: {time.perf_counter() - started:.1f} s")
 
     labels = {"llm": "LLM-Foraging", "cpfa": "GA-CPFA", "rules": "rules"}
     table = Table(title=f"resources deposited per trial — {cfg.label()}, {duration:g} s")
@@ -150,6 +148,6 @@ def run_demo(
     }
     (out_dir / "demo.json").write_text(json.dumps(report, indent=2, default=str))
     for what, path in files.items():
-        console.print(f"{what}: {path}")
-    console.print(f"report: {out_dir / 'demo.json'}")
+        console.print(f"{what}: {path}", markup=False, highlight=False)
+    console.print(f"report: {out_dir / 'demo.json'}", markup=False, highlight=False)
     return report
