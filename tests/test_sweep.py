@@ -129,9 +129,9 @@ def test_resuming_skips_what_is_done_and_a_changed_file_is_refused(tmp_path, ref
     assert len(kept) == 1 and _results(kept[0]) == _results(reference_store)
 
 
-def test_a_failed_task_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
-    text = SMALL + '\n[[policies]]\nname = "LLM"\nkind = "llm"\nbackend = "openai"\n'
+def test_a_failed_task_is_recorded_and_the_sweep_goes_on(tmp_path):
+    # a model file that is not there fails each LLM task as it builds its policy (not a dead endpoint)
+    text = SMALL + '\n[[policies]]\nname = "LLM"\nkind = "llm"\nbackend = "embedded"\nmodel = "gone.gguf"\n'
     loaded = parse_experiment(text, "exp.toml", str(tmp_path))
     store = tmp_path / "f.sqlite"
     summary = run_sweep(loaded, store, make_executor("inline"))
@@ -141,9 +141,10 @@ def test_a_failed_task_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
         failed = s.trial_rows(status="failed")
         tasks = {t["task"]: t for t in s.tasks()}
     assert len(ok) == 32 and {r["policy"] for r in ok} == {"GA-CPFA", "rules"}
-    assert len(failed) == 16 and all("API key" in r["error"] for r in failed)
+    assert len(failed) == 16 and all("model file not found" in r["error"] for r in failed)
     llm_tasks = [t for t in tasks.values() if t["policy"] == "LLM"]
-    assert len(llm_tasks) == 8 and all(t["status"] == "failed" and "API key" in t["error"] for t in llm_tasks)
+    assert len(llm_tasks) == 8
+    assert all(t["status"] == "failed" and "model file not found" in t["error"] for t in llm_tasks)
     # run again: only the failed tasks are tried again (and fail again, recorded as a second attempt)
     again = run_sweep(loaded, store, make_executor("inline"))
     assert again.tasks_skipped == 16 and again.trials_failed == 16

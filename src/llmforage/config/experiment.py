@@ -112,6 +112,20 @@ class LLMPolicySpec(_PolicyBase):
     timeout: float = Field(30.0, gt=0.0, le=3600.0, description="per-call budget, s")
     concurrency: int | None = Field(None, ge=1, le=4096)
     params: str = "shipped"
+    response_format: Literal["auto", "json_schema", "json_object", "text"] = Field(
+        "auto", description="structured output of openai-compatible servers (auto: negotiated once per sweep)"
+    )
+    max_failure_rate: float = Field(
+        0.5, ge=0.0, le=1.0, description="circuit breaker: stop when more of the last 20 calls get no answer"
+    )
+
+    @model_validator(mode="after")
+    def _format_for_its_backend(self) -> LLMPolicySpec:
+        if self.response_format != "auto" and self.backend != "openai-compatible":
+            raise ValueError(
+                f"response_format = {self.response_format!r} applies to backend 'openai-compatible' only"
+            )
+        return self
 
     @field_validator("latency")
     @classmethod

@@ -9,6 +9,13 @@ already holds, hands the rest to the executor and writes each finished task in o
 any moment and run again, it ends with exactly the trials of an uninterrupted run: nothing lost, nothing
 duplicated, the same numbers.  A store made by another experiment file or engine is refused unless a new
 store is asked for (the old one is kept beside it, and its cached LLM answers are carried over).
+
+Before the store is opened, every LLM policy with a remote backend is asked one real decision
+(:func:`preflight_endpoints`): a dead, wrong or non-LLM endpoint stops the sweep with
+:class:`~llmforage.llm.base.EndpointError` before any trial, and the openai-compatible backend's
+structured-output mode is negotiated once, there, for all its tasks.  A task whose circuit breaker opens
+(the endpoint stopped answering mid-sweep) is recorded as failed and stops the sweep with
+:class:`~llmforage.llm.base.CircuitOpenError`; any other failed task is recorded and the sweep goes on.
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ from llmforage.config.experiment import LoadedExperiment
 from llmforage.engine.jit import kernel_source_hash
 from llmforage.experiments.executors import Executor
 from llmforage.experiments.store import ResultsStore
-from llmforage.experiments.tasks import Task
+from llmforage.experiments.tasks import Task, llm_backend_options
 
 Progress = Callable[[int, int, int], None]  # (trials done, trials in the sweep, trials failed)
 
@@ -63,6 +70,7 @@ class SweepSummary:
     trials_failed: int
     answers_imported: int
     wall_s: float
+    preflight: dict[str, dict] | None = None  # by LLM policy: what its endpoint's preflight found
 
 
 def experiment_cells(loaded: LoadedExperiment) -> list[Cell]:
@@ -113,21 +121,49 @@ def experiment_meta(loaded: LoadedExperiment) -> dict[str, str]:
 
 def plan_check(loaded: LoadedExperiment) -> None:
     """Fail before any work on what a sweep would only find later: a parameter file that does not load,
-    a cell that cannot be laid out."""
+    a cell that cannot be laid out, an LLM base URL that is no URL."""
     from llmforage.engine.sim import Simulation
+    from llmforage.llm.preflight import check_base_url
 
+    for spec in loaded.spec.policies:
+        if spec.kind == "llm" and spec.base_url:
+            check_base_url(spec.base_url, f"policy {spec.name!r}: base_url")
     for cell in experiment_cells(loaded):
         for spec in loaded.spec.policies:
             policy_params(loaded, spec, cell)
         Simulation(cell.config, [loaded.spec.experiment.base_seed])
 
 
+def preflight_endpoints(loaded: LoadedExperiment) -> dict[str, dict]:
+    """Ask every LLM policy with a remote backend one decision before any trial; its report by policy
+    name (with the structured-output mode its tasks will use), or EndpointError naming the policy."""
+    from llmforage.llm.base import EndpointError
+    from llmforage.llm.registry import create_backend
+
+    reports: dict[str, dict] = {}
+    for spec in loaded.spec.policies:
+        if spec.kind != "llm" or spec.backend == "embedded":
+            continue
+        with create_backend(spec.backend, **llm_backend_options(spec.model_dump())) as backend:
+            try:
+                reports[spec.name] = backend.preflight(spec.timeout)
+            except EndpointError as exc:
+                raise EndpointError(f"policy {spec.name!r}: {exc}") from None
+    return reports
+
+
 def _task_file(task_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", task_id) + ".jsonl"
 
 
-def plan(loaded: LoadedExperiment, store: ResultsStore, journal_dir: Path) -> tuple[list[Task], int, int]:
-    """The tasks still to run, and how many tasks and trials were already done."""
+def plan(
+    loaded: LoadedExperiment,
+    store: ResultsStore,
+    journal_dir: Path,
+    preflight: dict[str, dict] | None = None,
+) -> tuple[list[Task], int, int]:
+    """The tasks still to run, and how many tasks and trials were already done; an LLM policy whose
+    structured-output mode the preflight negotiated runs every task with that mode."""
     exp = loaded.spec.experiment
     seeds = loaded.spec.seeds
     batch = exp.batch or len(seeds)
@@ -146,12 +182,16 @@ def plan(loaded: LoadedExperiment, store: ResultsStore, journal_dir: Path) -> tu
                     continue
                 task_id = f"{cell.index}:{spec.name}:{chunk[0]}"
                 llm = spec.kind == "llm"
+                policy_spec = spec.model_dump(mode="json")
+                negotiated = (preflight or {}).get(spec.name, {}).get("response_format")
+                if llm and spec.backend == "openai-compatible" and negotiated:
+                    policy_spec["response_format"] = negotiated
                 tasks.append(
                     Task(
                         task=task_id,
                         cell=cell.index,
                         policy=spec.name,
-                        policy_spec=spec.model_dump(mode="json"),
+                        policy_spec=policy_spec,
                         config_json=config.model_dump_json(),
                         seeds=chunk,
                         cached_answers=store.cached_answers(chunk) if llm else {},
@@ -187,6 +227,7 @@ def run_sweep(
 ) -> SweepSummary:
     started = time.perf_counter()
     store_path = Path(store_path)
+    preflight = preflight_endpoints(loaded)  # before the store: a dead endpoint leaves nothing behind
     old: Path | None = None
     if new and store_path.exists():
         old = _set_aside(store_path)
@@ -212,7 +253,7 @@ def run_sweep(
         journal_dir = store_path.with_name(store_path.name + ".journal")
         imported = store.import_journals(journal_dir)
         journal_dir.mkdir(parents=True, exist_ok=True)
-        tasks, skipped, done_before = plan(loaded, store, journal_dir)
+        tasks, skipped, done_before = plan(loaded, store, journal_dir, preflight)
         total = len(cells) * len(loaded.spec.policies) * len(loaded.spec.seeds)
         done, failed, tasks_failed = done_before, 0, 0
         if progress is not None:
@@ -229,6 +270,13 @@ def run_sweep(
                 tasks_failed += 1
             if progress is not None:
                 progress(done, total, failed)
+            if result.stop is not None:
+                from llmforage.llm.base import CircuitOpenError
+
+                raise CircuitOpenError(
+                    f"task {result.task} ({result.policy}): {result.stop}. The sweep stopped; its finished "
+                    f"tasks are in {store_path}: run it again once the endpoint answers"
+                )
         if journal_dir.is_dir() and not any(journal_dir.iterdir()):
             journal_dir.rmdir()
     return SweepSummary(
@@ -242,4 +290,5 @@ def run_sweep(
         trials_failed=failed,
         answers_imported=imported,
         wall_s=time.perf_counter() - started,
+        preflight=preflight,
     )

@@ -3,8 +3,10 @@
 ``execute(task)`` is what every executor runs (inline, in a worker process, or as a Ray task): it builds
 the policy from its spec, runs the trials as one :class:`~llmforage.engine.sim.Simulation` batch, and
 returns a :class:`TaskResult` holding everything the results store keeps for them.  It never raises: a
-failure becomes a failed result carrying its traceback, so a sweep records it and goes on.  A task holds
-plain data only (JSON-ready), so it pickles to any process or machine.
+failure becomes a failed result carrying its traceback, so a sweep records it and goes on -- except that
+an LLM policy whose circuit breaker opened (its endpoint stopped answering) marks its result ``stop``, and
+the sweep stops rather than fill the store with CPFA fallbacks.  A task holds plain data only (JSON-ready),
+so it pickles to any process or machine.
 """
 
 from __future__ import annotations
@@ -52,6 +54,15 @@ class TaskResult:
     error: str | None = None
     llm_metrics: dict[str, Any] | None = None
     new_answers: list[tuple[str, str, int, dict[str, Any]]] = field(default_factory=list)
+    stop: str | None = None  # why the whole sweep must stop (an LLM endpoint that stopped answering)
+
+
+def llm_backend_options(spec: dict[str, Any]) -> dict[str, Any]:
+    """The backend options an LLM policy spec names (the sweep's preflight and its tasks build the same)."""
+    options = {k: spec[k] for k in ("model", "base_url") if spec.get(k)}
+    if spec.get("response_format", "auto") != "auto":
+        options["response_format"] = spec["response_format"]
+    return options
 
 
 def build_policy(spec: dict[str, Any], task: Task):
@@ -69,7 +80,7 @@ def build_policy(spec: dict[str, Any], task: Task):
         from llmforage.llm.cache import AnswerCache
         from llmforage.policies.llm import LLMPolicy
 
-        options = {k: spec[k] for k in ("model", "base_url") if spec.get(k)}
+        options = llm_backend_options(spec)
         if spec["backend"] == "embedded" and task.numba_threads:
             # a worker process gets one core: more model threads than cores make llama.cpp crawl
             options["n_threads"] = task.numba_threads
@@ -79,6 +90,7 @@ def build_policy(spec: dict[str, Any], task: Task):
             latency=spec["latency"],
             timeout=spec["timeout"],
             concurrency=spec.get("concurrency"),
+            max_failure_rate=spec.get("max_failure_rate", 0.5),
         )
         policy.cache = AnswerCache(policy.fingerprint(), task.cached_answers, task.journal)
         return policy
@@ -135,11 +147,15 @@ def execute(task: Task) -> TaskResult:
                 by_seed[record.seed]["decisions"].append(record.to_dict())
         if hasattr(policy, "metrics"):
             result.llm_metrics = policy.metrics()
-    except Exception:  # a failed task is recorded with its error and the sweep goes on
+    except Exception as exc:  # a failed task is recorded with its error and the sweep goes on
+        from llmforage.llm.base import CircuitOpenError
+
         wall = time.perf_counter() - started
         error = traceback.format_exc(limit=20)
         rows = [{"seed": s, "status": "failed", "error": error} for s in task.seeds]
         result = TaskResult(task.task, task.cell, task.policy, task.seeds, "failed", wall, rows, error)
+        if isinstance(exc, CircuitOpenError):
+            result.stop = str(exc)
     finally:
         if policy is not None and hasattr(policy, "close"):
             with contextlib.suppress(Exception):  # closing must not turn a result into a failure
