@@ -238,7 +238,13 @@ def test_infeasible_mask_flags_pheromone_without_pheromones_and_fidelity_without
 
 
 def test_fallback_reasons_have_the_metric_names():
-    assert [r.value for r in FallbackReason] == ["timeout", "transport", "parse", "not_allowed", "backend_error"]
+    assert [r.value for r in FallbackReason] == [
+        "timeout",
+        "transport",
+        "parse",
+        "not_allowed",
+        "backend_error",
+    ]
 
 
 # -- numbering, seeds, records, logs --------------------------------------------------------------------

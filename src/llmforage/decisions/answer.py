@@ -5,10 +5,11 @@ spec/llm-foraging.md, "Query and answer": a model answers ``{"action": <one of a
 logged, never executed.
 
 The parser is lenient about the *wrapping* -- models (small ones especially) put code fences or a lead-in
-sentence around the object, or trail text after it -- because that says nothing about which action they
-chose. It is strict about the *action*: it must be exactly one enum name (case aside), and an unknown name
-or one outside the event's whitelist is an error of its own kind (``NOT_ALLOWED`` rather than ``PARSE``), so
-fallback counts tell "the model cannot write JSON" apart from "the model picked something it may not do".
+sentence around the object, or trail text after it, and some servers' grammars let a raw newline into a
+string -- because that says nothing about which action they chose. It is strict about the *action*: it
+must be exactly one enum name (case aside), and an unknown name or one outside the event's whitelist is an
+error of its own kind (``NOT_ALLOWED`` rather than ``PARSE``), so fallback counts tell "the model cannot
+write JSON" apart from "the model picked something it may not do".
 """
 
 from __future__ import annotations
@@ -111,7 +112,9 @@ def parse_answer(
         raise AnswerParseError(f"answer is {type(text).__name__}, not text", repr(text))
     body = _strip_wrapping(text)
     try:
-        answer, _ = json.JSONDecoder().raw_decode(body)
+        # strict=False: a raw newline or tab inside the rationale (some servers' JSON grammars let one
+        # through) is the wrapping's problem, not a sign of which action the model chose
+        answer, _ = json.JSONDecoder(strict=False).raw_decode(body)
     except json.JSONDecodeError as error:
         raise AnswerParseError(f"answer is not JSON: {error.msg} at char {error.pos}", text) from None
     if not isinstance(answer, dict):

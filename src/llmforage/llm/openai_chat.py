@@ -95,9 +95,9 @@ class OpenAICompatibleBackend(SDKBackend):
                 if error.status in REFUSED_STATUSES:
                     refused[mode] = str(error)[:200]
                     continue
-                raise EndpointError(what_failed(error, self.base_url, timeout)) from None
+                raise EndpointError(what_failed(error, self.base_url, request.timeout)) from None
             except Exception as error:
-                raise EndpointError(what_failed(error, self.base_url, timeout)) from None
+                raise EndpointError(what_failed(error, self.base_url, request.timeout)) from None
             return {
                 "checked": True,
                 "base_url": self.base_url,

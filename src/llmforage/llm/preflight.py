@@ -32,6 +32,9 @@ from llmforage.llm.base import (
 )
 
 _HOST_LABEL = re.compile(r"^(?!-)[A-Za-z0-9-]{1,63}(?<!-)$")
+#: The preflight's budget is the per-call timeout, but at least this: a server's first answer is its
+#: slowest (a cold prompt cache, lazily loaded weights), and a dead endpoint fails fast anyway.
+PREFLIGHT_MIN_BUDGET_S = 60.0
 #: A robot no trial has (robots are tb0_0 .. tb0_9999): the preflight's question and client are nobody's.
 PREFLIGHT_ROBOT_INDEX = 10_000
 PREFLIGHT_ROBOT = f"tb0_{PREFLIGHT_ROBOT_INDEX}"
@@ -69,7 +72,8 @@ def _valid_host(host: str) -> bool:
 
 
 def preflight_request(timeout: float) -> LLMRequest:
-    """One real decision: a robot that just deposited, with the run's system prompt and answer schema."""
+    """One real decision: a robot that just deposited, with the run's system prompt and answer schema;
+    its budget is ``timeout`` but at least :data:`PREFLIGHT_MIN_BUDGET_S`."""
     from llmforage.decisions import answer_schema, build_prompt, observations_from_batch, schema_name
     from llmforage.decisions.synthetic import synthetic_batch
     from llmforage.engine.codes import Event
@@ -85,7 +89,7 @@ def preflight_request(timeout: float) -> LLMRequest:
         schema=answer_schema(Event.POST_DEPOSIT_DECISION),
         schema_name=schema_name(Event.POST_DEPOSIT_DECISION),
         seed=0,
-        timeout=timeout,
+        timeout=max(float(timeout), PREFLIGHT_MIN_BUDGET_S),
     )
 
 
@@ -99,7 +103,7 @@ def what_failed(error: BaseException, base_url: str | None, timeout: float) -> s
     """The cause of a failed preflight call in words a user can act on."""
     where = base_url or "the API"
     if isinstance(error, LLMTimeoutError | TimeoutError):
-        return f"{where} sent no answer within {timeout:g} s (the per-call timeout)"
+        return f"{where} sent no answer within {timeout:g} s"
     if isinstance(error, LLMTransportError):
         status = error.status
         if status is None and "connection" in str(error).lower():
@@ -153,5 +157,6 @@ def check_endpoint(backend: Any, timeout: float) -> dict[str, Any]:
     try:
         reply, seconds = ask_once(backend, request)
     except Exception as error:
-        raise EndpointError(what_failed(error, getattr(backend, "base_url", None), timeout)) from None
+        where = getattr(backend, "base_url", None)
+        raise EndpointError(what_failed(error, where, request.timeout)) from None
     return {"checked": True, "latency_s": round(seconds, 3), **answer_summary(reply, request)}
