@@ -15,7 +15,12 @@ policy's fallback counts with the faults one for one:
 ``drop``         the connection is closed without any response
 
 The server stops itself after ``max_requests`` requests or ``max_seconds`` seconds, whichever comes first,
-so a test that goes wrong cannot hang on it.
+so a test that goes wrong cannot hang on it (and ``max_requests`` kills it mid-run on purpose).
+
+``refuse_formats`` maps a wire format (``json_schema``, ``json_object+schema``, ``json_object``, ``text``)
+to the HTTP status a request in that format gets, as servers that do not take it answer (llama.cpp's
+server: 500 for json_schema); ``echo_key`` makes error messages repeat the request's Authorization header,
+as some proxies do.  :class:`NonLLMServer` is an HTTP server that is no LLM at all.
 """
 
 from __future__ import annotations
@@ -104,6 +109,8 @@ class LoopbackLLMServer:
         max_requests: int = 20_000,
         max_seconds: float = 120.0,
         model: str = "loopback-model",
+        refuse_formats: Mapping[str, int] | None = None,
+        echo_key: bool = False,
     ) -> None:
         self.plan = plan or FaultPlan()
         self.answer = answer
@@ -111,6 +118,8 @@ class LoopbackLLMServer:
         self.max_requests = max_requests
         self.max_seconds = max_seconds
         self.model = model
+        self.refuse_formats = dict(refuse_formats or {})
+        self.echo_key = echo_key
         self.injected: Counter[str] = Counter()
         self.requests: list[dict[str, Any]] = []  # {"path", "body", "robot_id", "fault"}
         self._lock = threading.Lock()
@@ -119,6 +128,7 @@ class LoopbackLLMServer:
         self._thread: threading.Thread | None = None
         self.base_url = ""
         self._watchdog: threading.Timer | None = None
+        self._connections: set[socket.socket] = set()  # open keep-alive connections, cut when stopped
 
     # -- lifecycle -------------------------------------------------------------------------------------
     def start(self) -> LoopbackLLMServer:
@@ -144,6 +154,12 @@ class LoopbackLLMServer:
         if httpd is not None:
             httpd.shutdown()  # never called from the serving thread: stop() runs in callers or timers
             httpd.server_close()
+            # a stopped server is dead: pooled keep-alive connections are cut too, not served on
+            with self._lock:
+                connections, self._connections = list(self._connections), set()
+            for connection in connections:
+                with contextlib.suppress(OSError):
+                    connection.shutdown(socket.SHUT_RDWR)
             if self._thread is not None:
                 self._thread.join(timeout=5)
 
@@ -177,6 +193,69 @@ class LoopbackLLMServer:
     def received(self, robot_id: str) -> list[dict[str, Any]]:
         """The observations the server received from one robot, in arrival order."""
         return [_observation_of(r["body"]) for r in self.requests if r["robot_id"] == robot_id]
+
+
+def wire_format(body: Mapping[str, Any]) -> str:
+    """Which structured-output mode a chat request asks for (the names of llm.openai_chat.WIRE_FORMATS)."""
+    response_format = body.get("response_format")
+    if not response_format:
+        return "text"
+    if response_format.get("type") == "json_object" and "schema" in response_format:
+        return "json_object+schema"
+    return str(response_format.get("type"))
+
+
+class NonLLMServer:
+    """An HTTP server that is no LLM: ``kind="html"`` answers every request with a 200 HTML page,
+    ``kind="404"`` with HTTP 404 (a web server, a wrong base URL)."""
+
+    def __init__(self, kind: str = "html") -> None:
+        if kind not in ("html", "404"):
+            raise ValueError(f"kind must be 'html' or '404', not {kind!r}")
+        self.kind = kind
+        self.hits = 0
+        self.base_url = ""
+        self._httpd: ThreadingHTTPServer | None = None
+
+    def __enter__(self) -> NonLLMServer:
+        owner = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *_args: Any) -> None:
+                pass
+
+            def do_GET(self) -> None:
+                owner.hits += 1
+                self.rfile.read(int(self.headers.get("Content-Length", 0)))
+                page = b"<html><body><h1>It works!</h1></body></html>"
+                self.send_response(200 if owner.kind == "html" else 404)
+                self.send_header("Content-Type", "text/html")
+                self.send_header("Content-Length", str(len(page)))
+                self.end_headers()
+                self.wfile.write(page)
+
+            do_POST = do_GET
+
+        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._httpd.daemon_threads = True
+        host, port = self._httpd.server_address[:2]
+        self.base_url = f"http://{host}:{port}/v1"
+        serve = threading.Thread(target=self._httpd.serve_forever, args=(0.05,), daemon=True)
+        serve.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        if self._httpd is not None:
+            self._httpd.shutdown()
+            self._httpd.server_close()
+
+
+def closed_port_url() -> str:
+    """The base URL of a loopback port nothing listens on (bound, then released)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    return f"http://127.0.0.1:{port}/v1"
 
 
 def _user_text(body: Mapping[str, Any]) -> str | None:
@@ -218,7 +297,21 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, *_args: Any) -> None:  # quiet
         pass
 
+    def setup(self) -> None:
+        super().setup()
+        with self.owner._lock:
+            self.owner._connections.add(self.connection)
+
+    def finish(self) -> None:
+        with self.owner._lock:
+            self.owner._connections.discard(self.connection)
+        with contextlib.suppress(OSError):
+            super().finish()
+
     def do_POST(self) -> None:
+        if self.owner._stopping.is_set():  # stopped: no answer, as from a killed process
+            self.close_connection = True
+            return
         length = int(self.headers.get("Content-Length", 0))
         try:
             body = json.loads(self.rfile.read(length) or b"{}")
@@ -231,6 +324,11 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(404, {"error": {"message": f"no route {self.path}", "type": "invalid_request_error"}})
             return
         owner = self.owner
+        refused = owner.refuse_formats.get(wire_format(body))
+        if refused is not None:
+            message = f"response_format {wire_format(body)} is not supported"
+            self._send(refused, {"error": {"message": message, "type": "invalid_request_error"}})
+            return
         fault, observation = owner.admit(self.path, body)
         if fault == "drop":
             self.close_connection = True
@@ -241,7 +339,10 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(429, {"error": {"message": "rate limit reached", "type": "rate_limit_error"}})
             return
         if fault == "http500":
-            self._send(500, {"error": {"message": "internal error", "type": "server_error"}})
+            message = "internal error"
+            if owner.echo_key:
+                message += f" (request had Authorization: {self.headers.get('Authorization')})"
+            self._send(500, {"error": {"message": message, "type": "server_error"}})
             return
         if fault == "slow" and owner._stopping.wait(owner.slow_seconds):
             return

@@ -8,6 +8,8 @@ a backend is built.
 from llmforage.llm.base import (
     Backend,
     BackendConfigError,
+    CircuitOpenError,
+    EndpointError,
     LLMError,
     LLMReply,
     LLMRequest,
@@ -24,7 +26,9 @@ __all__ = [
     "Backend",
     "BackendConfigError",
     "CallOutcome",
+    "CircuitOpenError",
     "Dispatcher",
+    "EndpointError",
     "LLMError",
     "LLMReply",
     "LLMRequest",
