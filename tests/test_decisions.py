@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import math
 
@@ -116,9 +118,19 @@ def test_allowed_actions_follow_the_engine_whitelist():
 
 
 # -- prompt --------------------------------------------------------------------------------------------
-def test_system_prompt_is_versioned_and_explains_every_event_and_action():
-    assert SYSTEM_PROMPT_VERSION == "v1"
-    assert SYSTEM_PROMPTS["v1"] == SYSTEM_PROMPT
+#: sha256 of every released system prompt's text. A result records only the version name, so a released
+#: text must never change: edit a text and this fails; add a version and it fails until its hash is here.
+RELEASED_PROMPTS = {"v1": "4bafe938beb12db7dcdf9ff0953d7f9c653f651e6ca8f8e93b5e4a06409b2c60"}
+
+
+@pytest.mark.parametrize("version", sorted(SYSTEM_PROMPTS))
+def test_every_released_prompt_text_is_pinned_by_its_hash(version):
+    assert version in RELEASED_PROMPTS, f"prompt {version!r} is released without its sha256 pinned here"
+    assert hashlib.sha256(SYSTEM_PROMPTS[version].encode()).hexdigest() == RELEASED_PROMPTS[version]
+
+
+def test_system_prompt_explains_every_event_and_action():
+    assert SYSTEM_PROMPT_VERSION in RELEASED_PROMPTS
     for name in [*Event.__members__, *Action.__members__]:
         assert name in SYSTEM_PROMPT
     assert '"action"' in SYSTEM_PROMPT and '"rationale"' in SYSTEM_PROMPT
@@ -185,11 +197,24 @@ def test_rationale_is_capped_and_optional():
 
 @given(st.text(max_size=300))
 def test_parser_only_ever_raises_answer_errors(text):
-    try:
-        action, _ = parse_answer(text, NEST)
-    except AnswerError:
-        return
-    assert action.name in NEST
+    # any other exception here would crash a run instead of falling back
+    with contextlib.suppress(AnswerError):
+        parse_answer(text, NEST)
+
+
+@given(
+    lead=st.text(max_size=40).filter(lambda t: "{" not in t and not t.lstrip().startswith("```")),
+    action=st.sampled_from([*NEST, *STARVING]),
+    rationale=st.text(max_size=400),
+    trail=st.text(max_size=40),
+)
+def test_parser_reads_the_action_whatever_wraps_it(lead, action, rationale, trail):
+    text = lead + json.dumps({"action": action.lower(), "rationale": rationale}) + trail
+    if action in NEST:
+        assert parse_answer(text, NEST) == (Action[action], rationale.strip()[:MAX_RATIONALE_CHARS])
+    else:
+        with pytest.raises(ActionNotAllowedError):
+            parse_answer(text, NEST)
 
 
 # -- fallback and infeasible ----------------------------------------------------------------------------

@@ -146,13 +146,19 @@ def test_a_call_past_its_budget_falls_back_as_timeout(logits_backend):
 
 @pytest.mark.slow
 def test_probe_uses_the_embedded_models_probabilities(logits_backend):
-    from llmforage.llm.probe import probe
+    from llmforage.llm.probe import FACTORS, probe, total_variation
 
     report = probe(logits_backend, samples=1)
     assert report["method"] == "logits" and report["failures"] == 0
-    for factor in report["factors"].values():
-        assert sum(factor["p_low"].values()) == pytest.approx(1.0)
-        assert 0.0 <= factor["tv"] <= 1.0
+    # each distribution is the model's own over the whitelist for that input, asked directly here
+    for factor in FACTORS:
+        found = report["factors"][factor.name]
+        for side, overrides in (("low", factor.low), ("high", factor.high)):
+            row = {"event": factor.event, "robot": 0, "seeds": 0, **overrides}
+            ((robot_id, request),) = requests_for([row])
+            direct = logits_backend(robot_id).complete(request).action_probs
+            assert found[f"p_{side}"] == pytest.approx(direct, abs=1e-4), (factor.name, side)
+        assert found["tv"] == pytest.approx(total_variation(found["p_low"], found["p_high"]))
 
 
 def test_logits_mode_can_add_a_generated_rationale():

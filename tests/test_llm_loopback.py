@@ -26,8 +26,6 @@ from llmforage.llm.openai_responses import OpenAIResponsesBackend
 from llmforage.llm.pricing import PRICES_PER_MILLION
 from llmforage.policies.llm import LLMPolicy
 
-pytest.importorskip("openai")
-
 TIMEOUT = 1.0  # the per-call budget in these tests; 'slow' answers come after 3 s
 KINDS = ("openai", "openai-compatible")
 

@@ -9,6 +9,7 @@ import pytest
 
 from llm_server import LoopbackLLMServer, default_answer
 from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.openai_chat import OpenAICompatibleBackend
 from llmforage.llm.probe import FACTORS, probe, total_variation
 
 
@@ -75,19 +76,35 @@ def test_probabilities_are_used_where_the_backend_reports_them():
     assert probe(backend, samples=2, threshold=0.2)["insensitive"]
 
 
-def test_sampling_noise_is_measured_for_sampled_answers():
-    rng = np.random.default_rng(0)
-    report = probe(ScriptedBackend(lambda _obs, request: str(rng.choice(request.allowed))), samples=16)
+def test_answers_that_vary_but_not_with_the_inputs_are_noise_not_sensitivity():
+    # each robot always answers the same, whatever the factor: the two variants' answer sets are equal
+    # (TV 0), while the two halves of one variant's robots differ (noise > 0); nothing may count as reacting
+    def by_robot(observation, request):
+        robot = int(observation["robot_id"].removeprefix("tb0_"))
+        return request.allowed[0] if robot < 8 else request.allowed[-1]
+
+    report = probe(ScriptedBackend(by_robot), samples=16)
     assert report["method"] == "sampling"
-    assert any(f["noise_tv"] > 0 for f in report["factors"].values())
     for factor in report["factors"].values():
-        assert factor["reacts"] == (factor["tv"] >= 0.05 and factor["tv"] > factor["noise_tv"])
+        assert factor["tv"] == 0.0 and factor["noise_tv"] == 1.0 and not factor["reacts"]
+    assert report["insensitive"]
+
+
+def test_a_reaction_must_beat_the_sampling_noise():
+    # low variant: robots 0-7 take the first action, 8-15 the last; high: all take the last. TV 0.5 is over
+    # the threshold, yet the low variant's own two halves differ entirely: the factor does not count.
+    def split(observation, request):
+        robot = int(observation["robot_id"].removeprefix("tb0_"))
+        starving_long = observation.get("elapsed_search_sec", 0) > 300
+        return request.allowed[-1] if starving_long or robot >= 8 else request.allowed[0]
+
+    report = probe(ScriptedBackend(split), samples=16)
+    search = report["factors"]["search_time"]
+    assert search["tv"] == pytest.approx(0.5) and search["noise_tv"] == pytest.approx(1.0)
+    assert not search["reacts"] and report["insensitive"]
 
 
 def test_probe_over_the_real_sdk_on_the_loopback_server():
-    pytest.importorskip("openai")
-    from llmforage.llm.openai_chat import OpenAICompatibleBackend
-
     with LoopbackLLMServer() as server:
         report = probe(OpenAICompatibleBackend("loopback-model", base_url=server.base_url), samples=3)
         assert len(server.requests) == report["calls"] == 2 * 3 * len(FACTORS)

@@ -15,8 +15,6 @@ from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
 from llmforage.llm.openai_chat import OpenAICompatibleBackend
 from llmforage.policies.llm import LatencyModel, LLMPolicy, parse_latency
 
-pytest.importorskip("openai")
-
 
 class FixedAnswerBackend(Backend):
     """In-process backend: every robot answers ``answer(request)``; calls are recorded per client."""

@@ -12,8 +12,6 @@ from llmforage.engine.codes import Event
 from llmforage.policies.llm import LLMPolicy
 from llmforage.policies.replay import ReplayMismatchError, ReplayPolicy
 
-pytest.importorskip("openai")
-
 
 def recorded_policy(server: LoopbackLLMServer, **options) -> LLMPolicy:
     from llmforage.llm.openai_chat import OpenAICompatibleBackend
@@ -134,7 +132,6 @@ def record_and_replay_run(policy: LLMPolicy, tmp_path, trials: int = 2, duration
 
 @pytest.mark.slow
 def test_replay_reproduces_a_recorded_runs_deposits(tmp_path):
-    pytest.importorskip("llmforage.engine.sim")
     plan = FaultPlan(sequence=["good", "http429", "good", "malformed", "good", "slow"] * 4)
     with LoopbackLLMServer(plan, slow_seconds=2.0) as server, recorded_policy(server) as policy:
         policy.dispatcher.timeout = 1.0

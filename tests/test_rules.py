@@ -6,9 +6,11 @@ import dataclasses
 
 import pytest
 
+from llmforage.config import paper_cell
 from llmforage.decisions import observations_from_batch
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import ALLOWED, Action, Event
+from llmforage.experiments.runner import run_trials
 from llmforage.policies.rules import RulesPolicy
 
 POST, ARRIVAL, STARVE = (
@@ -78,4 +80,22 @@ def test_rules_read_only_the_observation():
     policy = RulesPolicy(fidelity_density=1)
     assert policy.choose(observation) is Action.USE_SITE_FIDELITY
     assert policy.choose(dataclasses.replace(observation, resource_density=0.0)) is Action.FOLLOW_PHEROMONE
-    assert RulesPolicy.name == "rules" and RulesPolicy.uses_starvation
+
+
+def test_in_a_trial_the_rules_answer_the_starvation_event_that_replaces_p_r():
+    """The engine fires SEARCH_STARVATION_DECISION for the rules (as for LLM-Foraging), and a give-up then
+    happens only when rule 4 says RETURN_FOR_INFO."""
+    seen: list[tuple[int, int]] = []
+
+    class Watched(RulesPolicy):
+        def decide(self, batch):
+            actions = super().decide(batch)
+            seen.extend(zip(batch.event.tolist(), actions.action.tolist(), strict=True))
+            return actions
+
+    cfg = paper_cell(4, 8.0, "random", duration=900.0)
+    result = run_trials(cfg, Watched(), 2, base_seed=4)
+    starving = [Action(a) for e, a in seen if e == Event.SEARCH_STARVATION_DECISION]
+    assert starving and {Action.CONTINUE_SEARCH, Action.RETURN_FOR_INFO} >= set(starving)
+    assert result.config.decisions.starvation  # p_r is off for it
+    assert sum(t.requests for t in result.trials) == len(seen)

@@ -20,8 +20,6 @@ from llmforage.experiments.executors import make_executor
 from llmforage.experiments.store import ResultsStore
 from llmforage.experiments.sweep import run_sweep
 
-pytest.importorskip("openai")
-
 EXPERIMENT = """
 [experiment]
 name = "llmcache"
