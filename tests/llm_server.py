@@ -250,6 +250,31 @@ class NonLLMServer:
             self._httpd.server_close()
 
 
+#: An experiment file with one small cell, GA-CPFA and an LLM policy asking ``{url}`` (``.format(url=...)``).
+LLM_EXPERIMENT = """
+[experiment]
+name = "endpoint"
+trials = 1
+duration = 60.0
+
+[grid]
+robots = [4]
+arenas = [6.0]
+distributions = ["random"]
+
+[[policies]]
+name = "GA-CPFA"
+kind = "cpfa"
+
+[[policies]]
+name = "LLM"
+kind = "llm"
+backend = "openai-compatible"
+model = "m"
+base_url = "{url}"
+"""
+
+
 def closed_port_url() -> str:
     """The base URL of a loopback port nothing listens on (bound, then released)."""
     with socket.socket() as probe:

@@ -14,7 +14,7 @@ import time
 import pytest
 from typer.testing import CliRunner
 
-from llm_server import FaultPlan, LoopbackLLMServer, NonLLMServer, closed_port_url
+from llm_server import LLM_EXPERIMENT, FaultPlan, LoopbackLLMServer, NonLLMServer, closed_port_url
 from llmforage.cli import app
 
 runner = CliRunner()
@@ -28,30 +28,6 @@ def invoke(*args: str):
 
 
 # -- a dead, wrong or non-LLM endpoint, from run, sweep and probe -----------------------------------------
-SWEEP_LLM = """
-[experiment]
-name = "dead"
-trials = 1
-duration = 60.0
-
-[grid]
-robots = [4]
-arenas = [6.0]
-distributions = ["random"]
-
-[[policies]]
-name = "GA-CPFA"
-kind = "cpfa"
-
-[[policies]]
-name = "LLM"
-kind = "llm"
-backend = "openai-compatible"
-model = "m"
-base_url = "{url}"
-"""
-
-
 def endpoint_command(command: str, url: str, tmp_path) -> list[str]:
     if command == "run":
         return [*LLM, "--base-url", url, *SHORT, "--duration", "60", "--decisions", str(tmp_path / "d.jsonl")]
@@ -68,7 +44,7 @@ def endpoint_command(command: str, url: str, tmp_path) -> list[str]:
             "2",
         ]
     experiment = tmp_path / "exp.toml"
-    experiment.write_text(SWEEP_LLM.format(url=url))
+    experiment.write_text(LLM_EXPERIMENT.format(url=url))
     return ["sweep", str(experiment), "--store", str(tmp_path / "runs" / "s.sqlite"), "--executor", "inline"]
 
 
@@ -183,6 +159,8 @@ BAD_INPUTS = [
     (["tune", "--seed", "-3"], "--seed = -3; allowed [0, 2^62]"),
     (["sweep", "quick", "--workers", "0"], "--workers = 0; allowed [1, 4096]"),
     (["sweep", "quick", "--store", "blocker/s.sqlite"], "--store blocker/s.sqlite: cannot write under"),
+    (["report", "binary.toml", "--out", "blocker/report"], "--out blocker/report: cannot write under"),
+    (["export", "binary.toml", "--out", "blocker"], "--out blocker: is a file, not a folder"),
 ]
 
 
@@ -326,7 +304,7 @@ def test_a_sweep_whose_endpoint_dies_stops_with_exit_3_and_records_the_task_as_f
     store = tmp_path / "s.sqlite"
     with LoopbackLLMServer(max_requests=10) as server:
         experiment.write_text(
-            SWEEP_LLM.format(url=server.base_url).replace("duration = 60.0", "duration = 1200.0")
+            LLM_EXPERIMENT.format(url=server.base_url).replace("duration = 60.0", "duration = 1200.0")
             + 'timeout = 2.0\nlatency = "fixed:6.6"\n'
         )
         res = invoke("sweep", str(experiment), "--store", str(store), "--executor", "inline")

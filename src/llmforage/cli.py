@@ -514,8 +514,9 @@ def run(
         configured = cfg.trial.seed
         if configured is not None:
             cfg = cfg.model_copy(update={"trial": cfg.trial.model_copy(update={"seed": None})})
+        if seed is None and configured is not None:
+            check_seed("[trial] seed", configured, trials)
         base_seed = seed if seed is not None else configured if configured is not None else draw_seed()
-        check_seed("--seed" if seed is not None else "[trial] seed", base_seed, trials)
         # One trial's layout first (milliseconds): a layout that cannot fit fails before a model is loaded.
         Simulation(cfg, [base_seed])
         pol = build_policy(
@@ -1107,6 +1108,7 @@ def report(
 
         if not store.is_file():
             raise UsageError(f"{store}: no such results store")
+        check_folder(out_dir)
         try:
             result = write_report(store, out_dir, baseline=baseline)
         except ValueError as exc:
@@ -1144,6 +1146,7 @@ def export(
 
         if not store.is_file():
             raise UsageError(f"{store}: no such results store")
+        check_folder(out_dir)
         for name, path in export_parquet(store, out_dir).items():
             out.print(f"{name}: {path}", highlight=False, markup=False)
 

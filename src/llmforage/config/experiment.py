@@ -22,6 +22,7 @@ spec/llm-foraging.md "Experiment protocol").
     backend = "openai"
     model = "gpt-5-mini"
     latency = "fixed:6.6"
+    max_failure_rate = 0.5 # circuit breaker; openai-compatible backends also take response_format
 
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
 the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
