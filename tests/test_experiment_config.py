@@ -69,6 +69,12 @@ def test_explicit_grid_is_the_product_in_the_papers_order():
         (('kind = "cpfa"', 'kind = "cpfa"\nbackend = "openai"'), "policies.0.cpfa.backend"),
         (('kind = "cpfa"', 'kind = "llm"\nlatency = "sometimes"'), "policies.0.llm.latency"),
         (('kind = "cpfa"', 'kind = "llm"\ntimeout = -1'), "policies.0.llm.timeout"),
+        (('kind = "cpfa"', 'kind = "llm"\nmax_failure_rate = 1.5'), "policies.0.llm.max_failure_rate"),
+        (('kind = "cpfa"', 'kind = "llm"\nresponse_format = "yaml"'), "policies.0.llm.response_format"),
+        (
+            ('kind = "cpfa"', 'kind = "llm"\nresponse_format = "text"'),
+            "applies to backend 'openai-compatible'",
+        ),
         (("duration = 60.0", 'duration = 60.0\nbaseline = "nobody"'), "baseline"),
         (('name = "t"', 'name = "a b/c"'), "experiment.name"),
     ],

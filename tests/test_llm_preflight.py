@@ -141,3 +141,25 @@ def test_the_responses_backend_preflight_reports_its_format():
 
 def test_an_in_process_backend_has_nothing_to_check():
     assert Backend().preflight(1.0)["checked"] is False
+
+
+def test_a_sweep_negotiates_once_and_every_task_uses_that_format(tmp_path):
+    from llm_server import LLM_EXPERIMENT
+    from llmforage.config.experiment import parse_experiment
+    from llmforage.experiments.executors import make_executor
+    from llmforage.experiments.store import ResultsStore
+    from llmforage.experiments.sweep import run_sweep
+
+    with LoopbackLLMServer(refuse_formats={"json_schema": 500}) as server:
+        text = LLM_EXPERIMENT.format(url=server.base_url).replace("trials = 1", "trials = 2\nbatch = 1")
+        loaded = parse_experiment(text, "exp.toml", str(tmp_path))
+        summary = run_sweep(loaded, tmp_path / "s.sqlite", make_executor("inline"))
+        formats = [wire_format(r["body"]) for r in server.requests]
+    assert summary.preflight["LLM"]["response_format"] == "json_object+schema"
+    assert summary.trials_failed == 0 and formats and set(formats) == {"json_object+schema"}
+    # one preflight question for the sweep, not one per task (robot tb0_10000 asks it)
+    asked = [json.loads(r["body"]["messages"][1]["content"])["robot_id"] for r in server.requests]
+    assert asked.count(PREFLIGHT_ROBOT) == 1
+    with ResultsStore.open_existing(tmp_path / "s.sqlite") as store:
+        metrics = store.llm_metrics()
+    assert len(metrics) == 2 and {m["metrics"]["response_format"] for m in metrics} == {"json_object+schema"}
