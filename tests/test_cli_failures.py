@@ -316,3 +316,16 @@ def test_a_sweep_whose_endpoint_dies_stops_with_exit_3_and_records_the_task_as_f
         assert tasks["GA-CPFA"]["status"] == "ok"
         assert tasks["LLM"]["status"] == "failed" and "CircuitOpenError" in tasks["LLM"]["error"]
         assert [r["policy"] for r in results.trial_rows()] == ["GA-CPFA"]  # no fallback trial stored as LLM
+
+
+def test_paths_with_markup_characters_are_printed_as_they_are(tmp_path):
+    odd = tmp_path / "odd[/]folder[bold]"
+    experiment = tmp_path / "exp.toml"
+    experiment.write_text(LLM_EXPERIMENT.split('[[policies]]\nname = "LLM"')[0])
+    res = invoke("sweep", str(experiment), "--store", str(odd / "s.sqlite"), "--executor", "inline")
+    assert res.exit_code == 0, res.output
+    unwrapped = "".join(res.stdout.split())  # rich wraps long lines; the path has no spaces
+    assert str(odd / "s.sqlite") in unwrapped
+    traj = odd / "run.npz"
+    run = invoke("run", *SHORT, "--duration", "20", "--record", str(traj))
+    assert run.exit_code == 0 and traj.exists() and f"trajectory:{traj}" in "".join(run.stdout.split())

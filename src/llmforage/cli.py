@@ -958,7 +958,7 @@ def tune(
                     cells, settings, make_evaluator, executor=pool, out_dir=out_dir, resume=resume
                 )
             for label, path in files.items():
-                out.print(f"{label}: {path}")
+                out.print(f"{label}: {path}", markup=False, highlight=False)
             comparison = cost_comparison(settings, 0.0, cells=len(cells))
             out.print(f"paper cost model for {len(cells)} cells: {comparison.gazebo_hours:,.0f} Gazebo hours")
             return
@@ -997,7 +997,7 @@ def tune(
         for name, value in result.best_params.model_dump().items():
             out.print(f"  {name} = {value:.6g}")
         out.print(cost_comparison(settings, result.wall_time_s).format())
-        out.print(f"parameters: {params_path}\nfitness plot: {plot_path}")
+        out.print(f"parameters: {params_path}\nfitness plot: {plot_path}", markup=False, highlight=False)
 
     guarded(body)
 
@@ -1057,6 +1057,7 @@ def sweep(
             f"({summary.trials_done_before} already there, {summary.tasks_skipped} of {summary.tasks} tasks "
             f"skipped, {summary.trials_failed} trials failed); {summary.wall_s:.1f} s",
             highlight=False,
+            markup=False,
         )
         if summary.trials_failed:
             out.print("failed tasks keep their error in the store's tasks table; run again to retry them")
