@@ -140,7 +140,7 @@ BAD_INPUTS = [
     (["run", "--seed", str(2**64)], f"--seed = {2**64}; allowed [0, 2^62"),
     (["run", "--record", "blocker/run.npz"], "--record blocker/run.npz: cannot write under"),
     (["run", "--record", "run.txt"], "--record run.txt: a trajectory must be a .npz file"),
-    (["run", "--record", "run.npz", "--record-every", "0"], "--record-every = 0; allowed [1, 1e+06]"),
+    (["run", "--record", "run.npz", "--record-every", "0"], "--record-every = 0; allowed [1, 1000000]"),
     (["run", "--decisions", "blocker/d.jsonl"], "--decisions blocker/d.jsonl: cannot write under"),
     (["run", "--decisions", "."], "--decisions .: is a folder, not a file"),
     (["layout", "--seed", "-1"], "--seed = -1; allowed [0, 2^62]"),

@@ -112,9 +112,13 @@ def check_range(
     """``value`` within [low, high] (or (low, high]) and finite, else a UsageError naming both."""
     inside = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
     if not inside:
-        shown = f"{value:g}" if isinstance(value, float) else str(value)
+
+        def shown(number: float) -> str:
+            whole = isinstance(number, int) or (math.isfinite(number) and float(number).is_integer())
+            return str(int(number)) if whole and abs(number) < 1e15 else f"{number:g}"
+
         left = "(" if low_open else "["
-        raise UsageError(f"{name} = {shown}; allowed {left}{low:g}, {high:g}]{unit}")
+        raise UsageError(f"{name} = {shown(value)}; allowed {left}{shown(low)}, {shown(high)}]{unit}")
 
 
 def check_seed(name: str, seed: int, trials: int = 1) -> None:
