@@ -22,6 +22,7 @@ spec/llm-foraging.md "Experiment protocol").
     backend = "openai"
     model = "gpt-5-mini"
     latency = "fixed:6.6"
+    max_failure_rate = 0.5 # circuit breaker; openai-compatible backends also take response_format
 
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
 the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
@@ -118,6 +119,20 @@ class LLMPolicySpec(_PolicyBase):
     prompt_version: Literal["v1", "v2-compact"] | None = Field(
         None, description="system prompt form (default: the backend's own, v2-compact for embedded)"
     )
+    response_format: Literal["auto", "json_schema", "json_object", "text"] = Field(
+        "auto", description="structured output of openai-compatible servers (auto: negotiated once per sweep)"
+    )
+    max_failure_rate: float = Field(
+        0.5, ge=0.0, le=1.0, description="circuit breaker: stop when more of the last 20 calls get no answer"
+    )
+
+    @model_validator(mode="after")
+    def _format_for_its_backend(self) -> LLMPolicySpec:
+        if self.response_format != "auto" and self.backend != "openai-compatible":
+            raise ValueError(
+                f"response_format = {self.response_format!r} applies to backend 'openai-compatible' only"
+            )
+        return self
 
     @field_validator("latency")
     @classmethod
