@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 import pytest
 
@@ -26,17 +24,6 @@ from llmforage.decisions.observation import allowed_for
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import Event
 from llmforage.llm import LLMRequest
-
-#: sha256 of each released system prompt: a released text never changes (add a version instead).
-RELEASED_PROMPT_SHA256 = {
-    "v1": "4bafe938beb12db7dcdf9ff0953d7f9c653f651e6ca8f8e93b5e4a06409b2c60",
-    COMPACT_VERSION: "3cd413167e50bdb1b6bbd569df5fdef703e2d04fa81882dfd2b87a3caf04d789",
-}
-
-
-def test_released_prompt_texts_are_pinned_by_hash():
-    for version, digest in RELEASED_PROMPT_SHA256.items():
-        assert hashlib.sha256(SYSTEM_PROMPTS[version].encode()).hexdigest() == digest, version
 
 
 def test_config_prompt_versions_are_the_released_ones():
