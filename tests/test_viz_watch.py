@@ -204,7 +204,8 @@ def test_snapshot_strip_shows_one_robots_pickup_deposit_and_decision(tmp_path, t
     assert drop.time == drops[(drops[:, 1] == robot) & (drops[:, 0] >= pick.time)][0, 0]
     decision = next(d for d in placed if d.robot == robot and d.time >= drop.time)
     assert decide.decision == decision and decision.fallback is None  # an answered decision is preferred
-    fell_back = trip_moments(traj, 0, 1, placed)[1][-1]  # robot 1's answers at the nest are not allowed
+    # robot 1's answers at the nest are not allowed (trial 1: in trial 0 it makes no whole trip in 150 s)
+    fell_back = trip_moments(traj, 1, 1, trial_decisions(traj, 1, records))[1][-1]
     assert fell_back.decision.fallback == "not_allowed"
     assert "(fallback: not_allowed)" in fell_back.caption.replace("\n", " ")
     assert decide.shown_at >= decision.acted

@@ -110,8 +110,7 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
     reach = 2.0 * body + c.prox_range
     reach2 = reach * reach
     r2 = body * body
-    for k in range(N_RAYS):
-        best[i, k] = np.inf
+    row = best[i]
     near = 0
     for m in range(ncand[i]):
         j = cand[i, m]
@@ -119,11 +118,15 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
         oy = py[j] - yi
         if ox * ox + oy * oy >= reach2:
             continue
+        if near == 0:
+            for k in range(N_RAYS):
+                row[k] = np.inf
         near += 1
         # the other robot's centre in this robot's frame
         lx = ox * ci + oy * si
         ly = -ox * si + oy * ci
         inside = lx * lx + ly * ly - r2
+        prox = c.prox_range
         for k in range(N_RAYS):
             # branch-free, so the 24 rays vectorise: a ray that misses the disc, or meets it only behind
             # the body edge or beyond the range, leaves best as it is
@@ -131,15 +134,15 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
             disc = bproj * bproj - inside
             root = math.sqrt(max(disc, 0.0))
             s = max(bproj - root, body) - body
-            hit = disc >= 0.0 and bproj + root >= body and s <= c.prox_range
-            best[i, k] = min(best[i, k], s if hit else np.inf)
+            hit = (disc >= 0.0) & (bproj + root >= body) & (s <= prox)
+            row[k] = min(row[k], s if hit else np.inf)
     if near == 0:
         return np.nan
     vx = 0.0
     vy = 0.0
     for k in range(N_RAYS):
-        if best[i, k] < np.inf:
-            reading = math.exp(-best[i, k])
+        if row[k] < np.inf:
+            reading = math.exp(-row[k])
             vx += reading * RAY_COS[k]
             vy += reading * RAY_SIN[k]
     if vx == 0.0 and vy == 0.0:
