@@ -2,8 +2,9 @@
 
 One trial each of 6, 60, 600 and 6,000 foot-bots at the CPFAExample density (arena 10 * sqrt(N / 6) m,
 256 * N / 6 powerlaw items, CPFAExample parameters, CPFA cascade policy, tick 0.1 s) and the 10,000-robot
-trial on 50 x 50 m with 10,000 powerlaw items (the ``swarm-10k`` preset), on 1 thread and on every
-thread numba has (2 here).  Compilation is excluded (a warm-up first), layout construction is reported
+trial on 50 x 50 m with 10,000 powerlaw items (the ``swarm-10k`` preset; its first ``--duration``
+seconds, the densest, as the target, and a ``--long`` trial too), on 1 thread and on every thread numba
+has (2 here).  Compilation is excluded (a warm-up first), layout construction is reported
 apart, and each small case is repeated until it has run for at least ``--min-wall`` seconds.  The per-robot
 cost ratio compares the 6,000- and 60-robot trials on the same thread count.  Prints one JSON object.
 
@@ -65,10 +66,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=120.0, help="simulated seconds per trial")
     parser.add_argument("--min-wall", type=float, default=2.0, help="repeat a case until this much wall, s")
+    parser.add_argument("--long", type=float, default=600.0, help="simulated seconds of the long 10k trial")
     args = parser.parse_args()
     most = numba.get_num_threads()
     cfgs = {f"{n} robots": constant_density_swarm(n, duration=args.duration) for n in (6, 60, 600, 6000)}
     cfgs["swarm-10k"] = swarm_preset("swarm-10k", duration=args.duration)
+    # the first minutes are the densest (the swarm leaves its start grid); a longer trial spreads out
+    cfgs[f"swarm-10k {args.long:g} s"] = swarm_preset("swarm-10k", duration=args.long)
     # warm-up: compile every kernel (serial, trials in parallel, robots in parallel)
     for warm in (constant_density_swarm(6, duration=5.0), constant_density_swarm(600, duration=1.0)):
         for threads in sorted({1, most}):
@@ -94,6 +98,9 @@ def main() -> None:
                 "cases": cases,
                 "per_robot_cost_6000_vs_60": ratio,
                 "swarm_10k_robot_s_per_wall_s": big,
+                f"swarm_10k_{args.long:g}s_robot_s_per_wall_s": by[f"swarm-10k {args.long:g} s", most][
+                    "robot_sim_seconds_per_wall_second"
+                ],
                 "swarm_10k_target_300k_met": big >= 300_000,
                 "per_robot_cost_within_2x": all(v <= 2.0 for v in ratio.values()),
                 "speedup_2_threads_swarm_10k": round(
