@@ -11,6 +11,10 @@ One engine tick of trial b at time t = tick * dt:
 3. every robot senses, moves through [t, t + dt) and touches the others (engine.bodies for the reference
    controller: three passes that read the others only at their start-of-tick poses).
 
+The nest measures (engine.nest) are counted here, in the trial's serial code around the logic and the
+bodies' tick: the deposits of step 1, and the queue, the robot-time and the avoidance by distance from the
+nest of step 3.
+
 A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch:
 trials run in parallel (numba prange) for large batches, and the robots of a big trial run in parallel
 inside each pass (``intra``) when the batch has fewer trials than threads; both give the same result as a
@@ -27,6 +31,7 @@ from llmforage.engine.cpfa_logic import random_edge_target
 from llmforage.engine.jit import njit, prange
 from llmforage.engine.motion_reference import N_RAYS
 from llmforage.engine.neighbours import table_mask
+from llmforage.engine.nest import after_tick, before_tick, count_deposits
 from llmforage.engine.state import (
     CONTINUOUS,
     DEPARTING,
@@ -95,8 +100,8 @@ def _answer_due(rb, tr, t):
 
 @njit(cache=True)
 def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
-                  intra):  # fmt: skip
+                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                  nest_queue, nest_band, b, intra):  # fmt: skip
     rb = robots[b]
     tr = trials[b]
     c = consts[0]
@@ -119,6 +124,10 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
     best = np.empty((n, N_RAYS))
     moved = np.empty(n, np.uint8)
     clash = np.empty(n, np.uint8)
+    # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
+    band = np.empty(n, np.int64)
+    trigger0 = np.empty(n)
+    active0 = np.empty(n)
     while True:
         i = tick[b]
         t = i * dt
@@ -128,6 +137,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
                 return
             tr.awaiting = 0
             before = tr.n_req
+            deposited = tr.deposited
             check = i % c.check_every == 0
             if c.controller == REFERENCE:
                 controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
@@ -136,6 +146,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
                 controller_continuous.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
                                             ev, ev_n, log)  # fmt: skip
             tr.logic_done = 1
+            count_deposits(nest_dep, b, i, c, tr.deposited - deposited)
             if stop_on_request and tr.n_req > before:
                 return
         if record_every > 0 and i % record_every == 0:
@@ -144,6 +155,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
             return
         if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
             return
+        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
         if c.controller == REFERENCE:
             while True:
                 if intra:
@@ -158,31 +170,33 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
                 cand = np.empty((n, need + NEIGHBOUR_ROOM + 1), np.int32)
         else:
             controller_continuous.move(rb, tr, c)
+        after_tick(rb, tr, nest_band, b, band, trigger0, active0)
         tick[b] = i + 1
         tr.logic_done = 0
 
 
 @njit(parallel=True, cache=True)
 def advance_parallel(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                     stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log):  # fmt: skip
+                     stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                     nest_queue, nest_band):  # fmt: skip
     """Run every trial b from tick[b] to stop_tick[b] (its logic included), or until it raises decision
     requests (when stop_on_request); trials in parallel."""
     for b in prange(robots.shape[0]):
         advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
-                      False)  # fmt: skip
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                      nest_queue, nest_band, b, False)  # fmt: skip
 
 
 @njit(cache=True)
 def advance_serial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log,
-                   intra):  # fmt: skip
+                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                   nest_queue, nest_band, intra):  # fmt: skip
     """As advance_parallel, one trial after another: for small batches, where waking a thread pool on
     every call costs more than it saves; with ``intra`` each big trial's robots run in parallel."""
     for b in range(robots.shape[0]):
         advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, b,
-                      intra)  # fmt: skip
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                      nest_queue, nest_band, b, intra)  # fmt: skip
 
 
 __all__ = ["CONTINUOUS", "REFERENCE", "advance_parallel", "advance_serial", "init_robots"]

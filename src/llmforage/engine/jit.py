@@ -39,6 +39,7 @@ KERNEL_MODULES = (
     "cpfa_logic.py",
     "motion_reference.py",
     "bodies.py",
+    "nest.py",
     "controller_reference.py",
     "controller_continuous.py",
     "driver.py",

@@ -5,7 +5,9 @@ the state and wheel command that governed it, path length per state, trips, avoi
 trial totals, never from sub-sampled frames.  Measure names are those of
 ``reference/argos-cpfa-behaviour.json`` where they mean the same thing; like that file, every measure is
 the mean and sample standard deviation over the trials of a batch, and time fractions are fractions of
-robot-time.
+robot-time.  The nest measures (engine.nest.nest_profile) are the sections ``nest`` (throughput, the queue
+within 1 m, avoidance by distance from the nest) and ``nest_series`` (their time series: lists, aggregated
+bin by bin).
 
     profile = sim.profile()          # nested dict, every leaf {"mean": ..., "sd": ...}
     flat = flatten(profile)          # {"frac_time_state.SEARCHING": {...}, ...}
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from llmforage.engine.codes import RobotState, TripType
+from llmforage.engine.nest import nest_profile
 from llmforage.engine.state import NEVER
 
 STATES = [s.name for s in RobotState]
@@ -47,8 +50,11 @@ def _trips(rob: np.ndarray, kinds: list[int]) -> dict[str, Any]:
     return {"completed": done, "success_frac": _ratio(food, done), "mean_time_s": _per_state(time, done)}
 
 
-def trial_profile(rob: np.ndarray, trial: np.void, seconds: float) -> dict[str, Any]:
-    """The profile of one trial from its robots' records ``rob`` (n,) and its TRIAL record."""
+def trial_profile(
+    rob: np.ndarray, trial: np.void, seconds: float, nest: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The profile of one trial from its robots' records ``rob`` (n,) and its TRIAL record; with ``nest``
+    (``Simulation.nest(b)``) also its nest measures."""
     n = len(rob)
     robot_time = n * seconds
     t_state = rob["t_state"].sum(axis=0)
@@ -128,13 +134,22 @@ def trial_profile(rob: np.ndarray, trial: np.void, seconds: float) -> dict[str, 
             "steps_issued_per_s": _ratio(steps_search[mode], t_search[mode]),
             "path_m_per_step": _ratio(path_search[mode], steps_search[mode]),
         }
+    if nest is not None:
+        out["nest"], out["nest_series"] = nest_profile(nest)
     return out
 
 
-def _aggregate(values: list[Any]) -> Any:
+def aggregate(values: list[Any]) -> Any:
+    """Mean and sample sd over trials of every leaf of their (equally shaped) profiles; NaN values (a
+    measure a trial has no data for) are left out, and a list (a time series) is aggregated bin by bin."""
     first = values[0]
     if isinstance(first, dict):
-        return {k: _aggregate([v[k] for v in values]) for k in first}
+        return {k: aggregate([v[k] for v in values]) for k in first}
+    if isinstance(first, list):  # a time series: bin by bin, over the trials that reached the bin
+        bins = max(len(v) for v in values)
+        columns = [[v[k] if k < len(v) else math.nan for v in values] for k in range(bins)]
+        stats = [aggregate(col) for col in columns]
+        return {"mean": [s["mean"] for s in stats], "sd": [s["sd"] for s in stats]}
     arr = np.array(values, dtype=float)
     arr = arr[~np.isnan(arr)]
     if len(arr) == 0:
@@ -148,8 +163,9 @@ def behaviour_profile(sim) -> dict[str, Any]:
     per_trial = []
     for b, cfg in enumerate(sim.configs):
         n = cfg.trial.robots
-        per_trial.append(trial_profile(sim.robots[b, :n], sim.trials[b], float(sim.tick[b]) * sim.dt))
-    profile = _aggregate(per_trial)
+        seconds = float(sim.tick[b]) * sim.dt
+        per_trial.append(trial_profile(sim.robots[b, :n], sim.trials[b], seconds, sim.nest(b)))
+    profile = aggregate(per_trial)
     profile["trials"] = len(per_trial)
     return profile
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from llmforage.config.models import SimConfig
 from llmforage.engine import driver
+from llmforage.engine import nest as N
 from llmforage.engine import state as S
 from llmforage.engine.codes import ALLOWED, Action, Event
 from llmforage.engine.cpfa_logic import apply_actions
@@ -95,6 +96,8 @@ class TrialResult:
     infeasible: int
     requests: int
     deposits_by_robot: list[int] = field(default_factory=list)
+    #: throughput, queue and avoidance by distance from the nest (engine.nest.trial_nest)
+    nest: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -222,6 +225,10 @@ class Simulation:
         self.fr_trial = np.zeros((shape[0], shape[1], 2), dtype=np.int32)
         self.ev = np.zeros((nb, 4096 if self.log_events else 1, S.LOG_FIELDS))
         self.ev_n = np.zeros(nb, dtype=np.int64)
+        c = self.consts[0]
+        self.nest_dep = np.zeros((nb, N.series_bins(self.n_ticks, int(c["dep_bin"]))), dtype=np.int64)
+        self.nest_queue = np.zeros((nb, N.series_bins(self.n_ticks, int(c["queue_bin"]))), dtype=np.int64)
+        self.nest_band = np.zeros((nb, 3, N.N_BANDS))
         driver.init_robots(self.robots, self.rng, self.trials, self.consts[0])
 
     # --- the loop ------------------------------------------------------------------------------------
@@ -255,7 +262,8 @@ class Simulation:
             args = (
                 self.robots, self.rng, self.trials, self.consts, self.items, self.ialive, self.cstart,
                 self.citems, self.pher, self.tick, stop, True, self.fr_pose, self.fr_int, self.fr_trial,
-                self.record_every, self.ev, self.ev_n, self.log_events,
+                self.record_every, self.ev, self.ev_n, self.log_events, self.nest_dep, self.nest_queue,
+                self.nest_band,
             )  # fmt: skip
             if choice == "trials":
                 driver.advance_parallel(*args)
@@ -442,9 +450,18 @@ class Simulation:
                     infeasible=int(tr["infeasible"]),
                     requests=int(tr["n_req"]),
                     deposits_by_robot=[int(v) for v in self.robots["deposits"][b, :r]],
+                    nest=self.nest(b),
                 )
             )
         return out
+
+    def nest(self, b: int) -> dict:
+        """Trial b's nest measures so far (engine.nest.trial_nest)."""
+        c = self.consts[0]
+        return N.trial_nest(
+            self.nest_dep[b], self.nest_queue[b], self.nest_band[b], int(self.trials["queue_max"][b]),
+            int(self.tick[b]), self.dt, int(c["dep_bin"]), int(c["queue_bin"]),
+        )  # fmt: skip
 
     def profile(self) -> dict:
         """Where the robots' time went (engine.profile): mean and sd over the trials of this batch."""
@@ -526,6 +543,9 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
         "starvation": 1 if dec.starvation else 0,
         "pher_thresh": cfg.pheromones.threshold,
         "pher_clock": 1 if reference else 0,
+        "dep_bin": N.bin_ticks(N.DEPOSIT_BIN_S, dt),
+        "queue_bin": N.bin_ticks(N.QUEUE_BIN_S, dt),
+        "queue_r": N.QUEUE_RADIUS_M,
     }
     for name, value in values.items():
         c[0][name] = value

@@ -172,6 +172,7 @@ TRIAL = np.dtype(
         ("n_req", "i8"),
         ("logic_done", "i8"),  # the logic of the current tick has run (a trial may pause after it)
         ("awaiting", "i8"),  # paused before this tick's logic: a robot's release time came, not its answer
+        ("queue_max", "i8"),  # most robots near the nest at once so far (engine.nest)
         # the seven CPFA parameters (config.models.PARAM_NAMES)
         ("p_s", "f8"),
         ("p_r", "f8"),
@@ -213,6 +214,10 @@ CONSTS = np.dtype(
         ("starvation", "i8"),
         ("pher_thresh", "f8"),
         ("pher_clock", "i8"),  # 0: continuous decay; 1: reference (whole-second laying, 0.5 s updates)
+        # nest measures (engine.nest): ticks per bin of the deposit and queue series, the queue's radius
+        ("dep_bin", "i8"),
+        ("queue_bin", "i8"),
+        ("queue_r", "f8"),
     ],
     align=True,
 )

@@ -106,7 +106,7 @@ def _trial_row(sim: Simulation, b: int, seconds: float) -> dict[str, Any]:
         "infeasible": result.infeasible,
         "requests": result.requests,
         "deposit_times": [round(float(t), 1) for t in np.sort(times)],
-        "profile": trial_profile(sim.robots[b, :n], sim.trials[b], seconds),
+        "profile": trial_profile(sim.robots[b, :n], sim.trials[b], seconds, result.nest),
         "decisions": [],
     }
 
