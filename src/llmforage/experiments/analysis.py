@@ -14,6 +14,10 @@ Per cell and policy, from the trials the results store holds:
   policy could have (all items at t = 0);
 - the team-size check of the paper: per policy, distribution and arena, do mean deposits rise with the
   number of robots?
+- at the nest (issue 11; engine.nest, from each trial's behaviour profile): deposits per minute, robots
+  within 1 m of the nest (mean over time, and the most at once), and the fraction of the robot-time within
+  1 m with collision avoidance active and the share of all avoidance that happens there; means over the
+  trials (None for a store written before these measures existed).
 """
 
 from __future__ import annotations
@@ -87,6 +91,33 @@ def _cell_key(row: Mapping[str, Any]) -> tuple:
     return (row["cell"], row["label"], row["distribution"], row["robots"], row["arena"], row["resources"])
 
 
+#: Report column -> (the trial profile's nest measure, its distance band or None).
+NEST_COLUMNS = {
+    "nest_deposits_per_min": ("deposits_per_minute", None),
+    "nest_queue_1m_mean": ("queue_within_1m_mean", None),
+    "nest_queue_1m_max": ("queue_within_1m_max", None),
+    "nest_avoid_frac_1m": ("avoidance_active_frac_by_distance", "0-1m"),
+    "nest_avoid_share_1m": ("avoidance_active_share_by_distance", "0-1m"),
+}
+
+
+def nest_measures(trials: Iterable[Mapping[str, Any]]) -> dict[str, float | None]:
+    """Per report column, the mean over the trials of their nest measure (trials without it left out)."""
+    out: dict[str, float | None] = {}
+    trials = list(trials)
+    for column, (measure, band) in NEST_COLUMNS.items():
+        values = []
+        for row in trials:
+            nest = (row.get("profile") or {}).get("nest")
+            if nest is None:
+                continue
+            value = nest[measure] if band is None else nest[measure][band]
+            if value is not None and math.isfinite(float(value)):
+                values.append(float(value))
+        out[column] = float(np.mean(values)) if values else None
+    return out
+
+
 def cell_measures(rows: Iterable[Mapping[str, Any]], baseline: str) -> list[dict[str, Any]]:
     """One dict per cell and policy: saturation measures, and the tests against the baseline."""
     by_cell: dict[tuple, dict[str, list[Mapping[str, Any]]]] = defaultdict(lambda: defaultdict(list))
@@ -127,6 +158,7 @@ def cell_measures(rows: Iterable[Mapping[str, Any]], baseline: str) -> list[dict
                 "diff_ci_low": None,
                 "diff_ci_high": None,
                 "paired": None,
+                **nest_measures(trials),
             }
             if policy != baseline and base:
                 mine = {r["seed"]: float(r["deposited"]) for r in trials}

@@ -8,7 +8,8 @@
 - ``curves.png``: mean deposits over time per cell and policy, with the number of items (saturation);
 - ``cells.csv``: per cell and policy the mean, sd, gain and relative improvement over the baseline, win,
   the Mann-Whitney U test with its effect size, the bootstrap interval of the difference, the fraction of
-  items collected, times to 50 % and 90 % of the items and the area under the curve;
+  items collected, times to 50 % and 90 % of the items and the area under the curve, and the nest
+  measures (issue 11: deposits per minute, the queue within 1 m, avoidance near the nest);
 - ``totals.csv``, ``team_size.csv`` and, for LLM policies, ``llm.csv``;
 - ``report.md``: the headline in the paper's form (cells won, mean per-cell relative improvement, mean
   absolute gain, per distribution), the team-size check, the per-cell table, LLM operations, the figures.
@@ -189,7 +190,22 @@ def _markdown(meta, rows, failed, table, totals, cells, team, llm, baseline, fil
         "",
         f"{saturated} of {len(cells)} cell-policy pairs collected more than 90 % of their items.",
         "",
+        "### At the nest",
+        "",
+        "Robots within 1 m of the nest centre (mean over time, most at once), and within 1 m the fraction of "
+        "robot-time with collision avoidance active and the share of all avoidance time spent there.",
+        "",
+        "| cell | policy | deposits per minute | queue within 1 m | most | avoidance within 1 m "
+        "| share of avoidance within 1 m |",
+        "|---|---|---|---|---|---|---|",
     ]
+    for c in cells:
+        lines.append(
+            f"| {c['label']} | {c['policy']} | {_fmt(c['nest_deposits_per_min'])} "
+            f"| {_fmt(c['nest_queue_1m_mean'])} | {_fmt(c['nest_queue_1m_max'])} "
+            f"| {_fmt(c['nest_avoid_frac_1m'])} | {_fmt(c['nest_avoid_share_1m'])} |"
+        )
+    lines.append("")
     if llm:
         lines += [
             "## LLM operations",
