@@ -1,4 +1,5 @@
-"""The ``llmforage`` command line (typer): run, layout, animate, snapshots, view, tune, probe, demo.
+"""The ``llmforage`` command line (typer): run, layout, animate, snapshots, view, tune, teamsize, probe,
+demo.
 
 Bad input (an unknown key, a value out of range, a layout that cannot fit, an unknown policy or backend, a
 recording or decision log that does not load or does not belong together) prints one clear message naming
@@ -252,7 +253,13 @@ PROFILE_ROWS = (
     ("time_to_first_pickup_s_mean_over_robots", "time to first pickup, s"),
     ("nest_dwell_after_arrival_mean_s", "nest dwell after arrival, s"),
     ("avoidance.episodes_per_robot_minute", "avoidance episodes per robot-minute"),
+    ("nest.deposits_per_minute", "nest: deposits per minute"),
+    ("nest.queue_within_1m_mean", "nest: robots within 1 m (mean)"),
+    ("nest.queue_within_1m_max", "nest: robots within 1 m (most)"),
+    ("nest.avoidance_active_share_by_distance.0-1m", "share of avoidance within 1 m of the nest"),
 )
+#: Rows printed for every distance band of the profile (engine.nest.DISTANCE_BANDS).
+PROFILE_BAND_ROWS = (("nest.avoidance_active_frac_by_distance.", "avoidance active at {} from the nest"),)
 
 
 def print_profile(profile: dict[str, Any], console: Console = out) -> None:
@@ -263,7 +270,10 @@ def print_profile(profile: dict[str, Any], console: Console = out) -> None:
     table.add_column("measure")
     table.add_column("mean", justify="right")
     table.add_column("sd", justify="right")
-    for key, label in PROFILE_ROWS:
+    rows = list(PROFILE_ROWS)
+    for prefix, label in PROFILE_BAND_ROWS:
+        rows += [(key, label.format(key[len(prefix) :])) for key in flat if key.startswith(prefix)]
+    for key, label in rows:
         value = flat.get(key)
         if value is not None and value["mean"] is not None:
             table.add_row(label, f"{value['mean']:.4g}", f"{value['sd']:.3g}")
@@ -899,6 +909,105 @@ def report(
             out.print(f"{name}: {path}", highlight=False, markup=False)
 
     guarded(body)
+
+
+def parse_sizes(text: str) -> list[int]:
+    """``--sizes 6,12,24``: distinct team sizes, each in the range trial.robots allows."""
+    from llmforage.config.models import TrialConfig
+
+    most = int(next(m.le for m in TrialConfig.model_fields["robots"].metadata if hasattr(m, "le")))
+    allowed = f"comma-separated distinct integers in [1, {most}]"
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not parts:
+        raise UsageError(f"--sizes = {text!r}; allowed: {allowed}")
+    try:
+        sizes = [int(p) for p in parts]
+    except ValueError:
+        raise UsageError(f"--sizes = {text!r}; allowed: {allowed}") from None
+    bad = [n for n in sizes if not 1 <= n <= most]
+    if bad or len(set(sizes)) != len(sizes):
+        what = f"{bad[0]} is out of range" if bad else "a size is repeated"
+        raise UsageError(f"--sizes = {text!r}: {what}; allowed: {allowed}")
+    return sizes
+
+
+@app.command()
+def teamsize(
+    sizes: Annotated[
+        str, typer.Option(help="team sizes, comma-separated (default: issue 11's 6 to 120 foot-bots)")
+    ] = "6,12,24,36,48,60,84,120",
+    trials: Annotated[int, typer.Option(help="trials per team size")] = 10,
+    seed: Annotated[
+        int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")
+    ] = None,
+    duration: Annotated[float, typer.Option(help="simulated seconds per trial")] = 1800.0,
+    out_dir: Annotated[Path, typer.Option("--out", help="folder for teamsize.json and teamsize.png")] = Path(
+        "teamsize"
+    ),
+    as_json: Annotated[bool, typer.Option("--json", help="print the curve as JSON")] = False,
+) -> None:
+    """The team-size curve on the CPFAExample setup (foot-bot, 10 x 10 m, 256 powerlaw, its parameters):
+    deposits vs robots, per robot, and what the crowd does to the nest."""
+
+    def body() -> None:
+        from llmforage.experiments.runner import draw_seed
+        from llmforage.experiments.teamsize import team_size_configs, team_size_curve
+        from llmforage.viz.teamsize import team_size_figure
+
+        team = parse_sizes(sizes)
+        if not 1 <= trials <= 1000:
+            raise UsageError(f"--trials = {trials}; allowed [1, 1000]")
+        if not (math.isfinite(duration) and 0.0 < duration <= 1e7):
+            raise UsageError(f"--duration = {duration:g}; allowed (0, 1e7] s")
+        base_seed = draw_seed() if seed is None else seed
+        if not 0 <= base_seed <= 2**62:
+            raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
+        if out_dir.exists() and not out_dir.is_dir():
+            raise UsageError(f"--out {out_dir}: is a file, not a folder")
+        team_size_configs(team, duration=duration)  # every team fits the arena, before anything runs
+        with progress_bar(f"team sizes {sizes} × {trials} trials", enabled=not as_json) as bar:
+            task = bar.add_task("team-size curve", total=1.0)
+            curve = team_size_curve(
+                team, trials, base_seed, duration, progress=lambda f: bar.update(task, completed=f)
+            )
+        out_dir.mkdir(parents=True, exist_ok=True)
+        json_path = out_dir / "teamsize.json"
+        json_path.write_text(json.dumps(curve, indent=1, allow_nan=False) + "\n")
+        png_path = team_size_figure(curve, out_dir / "teamsize.png")
+        if as_json:
+            sys.stdout.write(json.dumps(curve, allow_nan=False) + "\n")
+            return
+        print_team_size(curve)
+        out.print(f"curve: {json_path}\nfigure: {png_path}", highlight=False, markup=False)
+
+    guarded(body)
+
+
+def print_team_size(curve: dict[str, Any], console: Console = out) -> None:
+    table = Table(
+        title=f"team-size curve ({curve['trials']} trials per size, base seed {curve['base_seed']})"
+    )
+    for name in ("robots", "deposits", "per robot", "deposits/min", "queue ≤1 m", "max", "avoid. within 1 m"):
+        table.add_column(name, justify="right")
+    for s in curve["sizes"]:
+        nest = s["nest"]
+        near = nest["avoidance_active_frac_by_distance"]["0-1m"]["mean"]
+        table.add_row(
+            str(s["robots"]),
+            f"{s['deposits_mean']:.1f} ± {s['deposits_sd']:.1f}",
+            f"{s['deposits_per_robot_mean']:.2f}",
+            f"{nest['deposits_per_minute']['mean']:.2f}",
+            f"{nest['queue_within_1m_mean']['mean']:.1f}",
+            f"{nest['queue_within_1m_max']['mean']:.0f}",
+            "" if near is None else f"{near:.2f}",
+        )
+    console.print(table)
+    peak = curve["peak"]
+    console.print(
+        f"peak: {peak['robots']} robots, {peak['deposits_mean']:.1f} deposits; "
+        f"{'bends down' if curve['bends_down'] else 'does not bend down'} past it; "
+        f"wall {curve['wall_s']:.0f} s"
+    )
 
 
 @app.command()
