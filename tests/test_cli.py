@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from cli_checks import assert_refused
 from llmforage.cli import app
 from llmforage.engine.trajectory import Trajectory
 
@@ -103,10 +104,7 @@ def test_resources_default_to_the_papers_count(arena, expected):
 def test_bad_input_exits_2_with_the_field_and_writes_nothing(tmp_path, args, needle):
     record = tmp_path / "run.npz"
     res = invoke("run", "--trials", "1", "--duration", "10", "--record", str(record), *args)
-    assert res.exit_code == 2
-    assert needle in res.stderr
-    assert not record.exists()
-    assert res.stdout == ""
+    assert_refused(res, needle, record)
 
 
 def test_unknown_key_in_config_file(tmp_path):

@@ -54,18 +54,19 @@ def report(tmp_path_factory):
 
 
 def _raw(store: Path) -> dict:
-    """(label, policy) -> {seed: (deposited, deposit times, items, duration)}, read with plain SQL."""
+    """(label, policy) -> {seed: (deposited, deposit times, items, duration, profile)}, read with plain
+    SQL."""
     db = sqlite3.connect(store)
     rows = db.execute(
         "SELECT c.label, t.policy, t.seed, t.deposited, t.deposit_times, c.resources, t.duration, c.robots, "
-        "c.arena, c.distribution FROM trials t JOIN cells c USING (cell) WHERE t.status = 'ok'"
+        "c.arena, c.distribution, t.profile FROM trials t JOIN cells c USING (cell) WHERE t.status = 'ok'"
     ).fetchall()
     out: dict = {}
-    for label, policy, seed, dep, times, items, duration, robots, arena, dist in rows:
+    for label, policy, seed, dep, times, items, duration, robots, arena, dist, profile in rows:
         out.setdefault(
             (label, policy), {"robots": robots, "arena": arena, "distribution": dist, "trials": {}}
         )
-        out[(label, policy)]["trials"][seed] = (dep, json.loads(times), items, duration)
+        out[(label, policy)]["trials"][seed] = (dep, json.loads(times), items, duration, json.loads(profile))
     return out
 
 
@@ -178,6 +179,37 @@ def test_headline_and_team_size_check_are_recomputed(report):
                 if p == policy and entry["distribution"] == dist
             ]
             assert team[(policy, dist)]["rising"] == str(means[1] > means[0])
+
+
+def test_nest_measures_per_cell_are_recomputed_from_the_trial_profiles(report):
+    """Issue 11's nest measures: each trial's deposits per minute from its deposits and duration, and the
+    cell means of the profile's nest section."""
+    store, out, _result = report
+    trials: dict = {}
+    for (_label, policy), entry in _raw(store).items():
+        for deposited, _times, _items, duration, profile in entry["trials"].values():
+            nest = profile["nest"]
+            assert nest["deposits_per_minute"] == pytest.approx(deposited / (duration / 60.0))
+            trials.setdefault((entry["distribution"], str(entry["robots"]), policy), []).append(nest)
+    cells = {(r["distribution"], r["robots"], r["policy"]): r for r in _csv(out / "cells.csv")}
+    assert set(cells) == set(trials)
+    for key, nests in trials.items():
+        for column, value in (
+            ("nest_deposits_per_min", statistics.fmean(n["deposits_per_minute"] for n in nests)),
+            ("nest_queue_1m_mean", statistics.fmean(n["queue_within_1m_mean"] for n in nests)),
+            ("nest_queue_1m_max", statistics.fmean(n["queue_within_1m_max"] for n in nests)),
+            (
+                "nest_avoid_frac_1m",
+                statistics.fmean(n["avoidance_active_frac_by_distance"]["0-1m"] for n in nests),
+            ),
+            (
+                "nest_avoid_share_1m",
+                statistics.fmean(n["avoidance_active_share_by_distance"]["0-1m"] for n in nests),
+            ),
+        ):
+            assert float(cells[key][column]) == pytest.approx(value, rel=1e-9), (key, column)
+    nest_table = (out / "report.md").read_text().split("### At the nest")[1].split("##")[0]
+    assert nest_table.count("| GA-CPFA |") == 4 and nest_table.count("| rules |") == 4
 
 
 def test_report_figures_are_real_pictures(report):

@@ -1,20 +1,18 @@
 """The team-size curve (issue 11: experiments.teamsize, viz.teamsize, ``llmforage teamsize``) and the nest
 measures where a user reads them: the curve's numbers against trials run alone, its files, its bad input
-(exit 2, nothing written), ``run --profile`` and the sweep report's nest table.
+(exit 2, nothing written) and ``run --profile`` (the sweep report's nest table: test_report).
 """
 
 from __future__ import annotations
 
-import csv
 import json
-import math
-import sqlite3
 import statistics
 
 import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
+from cli_checks import assert_refused
 from llmforage.cli import app
 from llmforage.config import footbot_example, merge
 from llmforage.engine.sim import Simulation
@@ -75,26 +73,24 @@ def test_a_mixed_batch_gives_each_size_the_trials_it_would_have_alone(curve):
         assert size["nest"]["queue_within_1m_mean"]["mean"] == pytest.approx(queue, rel=1e-12)
 
 
-@pytest.mark.parametrize(
-    ("args", "needle"),
-    [
-        (["--sizes", "0,6"], "--sizes"),
-        (["--sizes", "6,20000"], "[1, 10000]"),
-        (["--sizes", "6,six"], "--sizes"),
-        (["--sizes", "6,6"], "repeated"),
-        (["--sizes", ""], "--sizes"),
-        (["--trials", "0"], "--trials"),
-        (["--duration", "-5"], "--duration"),
-        (["--seed", "-1"], "--seed"),
-    ],
-)
+#: case -> (the options given, what the message must say)
+BAD_INPUT = {
+    "size zero": (["--sizes", "0,6"], "--sizes"),
+    "size above trial.robots": (["--sizes", "6,20000"], "[1, 10000]"),
+    "size not a number": (["--sizes", "6,six"], "--sizes"),
+    "size repeated": (["--sizes", "6,6"], "repeated"),
+    "no sizes": (["--sizes", ""], "--sizes"),
+    "no trials": (["--trials", "0"], "--trials"),
+    "negative duration": (["--duration", "-5"], "--duration"),
+    "negative seed": (["--seed", "-1"], "--seed"),
+}
+
+
+@pytest.mark.parametrize(("args", "needle"), list(BAD_INPUT.values()), ids=list(BAD_INPUT))
 def test_bad_input_exits_2_naming_the_option_and_writes_nothing(tmp_path, args, needle):
     out = tmp_path / "curve"
     res = invoke("teamsize", "--trials", "1", "--duration", "10", "--out", str(out), *args)
-    assert res.exit_code == 2
-    assert needle in res.stderr
-    assert not out.exists()
-    assert res.stdout == ""
+    assert_refused(res, needle, out)
 
 
 def test_run_profile_prints_the_nest_measures():
@@ -109,60 +105,3 @@ def test_run_profile_prints_the_nest_measures():
     )
     assert "nest: robots within 1 m (mean)" in table.output
     assert "avoidance active at 0-1m from the nest" in table.output
-
-
-EXPERIMENT = """
-[experiment]
-name = "nest"
-trials = 2
-duration = 90.0
-base_seed = 5
-baseline = "CPFA"
-
-[grid]
-robots = [4, 8]
-arenas = [6.0]
-distributions = ["powerlaw"]
-
-[[policies]]
-name = "CPFA"
-kind = "cpfa"
-"""
-
-
-def test_the_sweep_report_has_the_nest_measures_of_every_cell(tmp_path):
-    from llmforage.config.experiment import parse_experiment
-    from llmforage.experiments.executors import make_executor
-    from llmforage.experiments.sweep import run_sweep
-    from llmforage.viz.report import write_report
-
-    store = tmp_path / "nest.sqlite"
-    run_sweep(parse_experiment(EXPERIMENT, "nest.toml", str(tmp_path)), store, make_executor("inline"))
-    write_report(store, tmp_path / "out")
-    db = sqlite3.connect(store)
-    rows = db.execute(
-        "SELECT c.label, t.deposited, t.duration, t.profile FROM trials t JOIN cells c USING (cell)"
-    ).fetchall()
-    expected: dict[str, list] = {}
-    for label, deposited, duration, profile in rows:
-        nest = json.loads(profile)["nest"]
-        assert nest["deposits_per_minute"] == pytest.approx(deposited / (duration / 60.0))
-        expected.setdefault(label, []).append(nest)
-    with (tmp_path / "out" / "cells.csv").open() as fh:
-        cells = {row["label"]: row for row in csv.DictReader(fh)}
-    assert set(cells) == set(expected)
-    for label, trials in expected.items():
-        row = cells[label]
-        for column, value in (
-            ("nest_deposits_per_min", statistics.fmean(t["deposits_per_minute"] for t in trials)),
-            ("nest_queue_1m_mean", statistics.fmean(t["queue_within_1m_mean"] for t in trials)),
-            ("nest_queue_1m_max", statistics.fmean(t["queue_within_1m_max"] for t in trials)),
-            (
-                "nest_avoid_frac_1m",
-                statistics.fmean(t["avoidance_active_frac_by_distance"]["0-1m"] for t in trials),
-            ),
-        ):
-            assert math.isclose(float(row[column]), value, rel_tol=1e-9), (label, column)
-    report = (tmp_path / "out" / "report.md").read_text()
-    assert "### At the nest" in report
-    assert all(f"| {label} | CPFA |" in report.split("### At the nest")[1] for label in expected)
