@@ -64,6 +64,8 @@ def team_size_figure(curve: dict[str, Any], path: str | Path, dpi: float = 120.0
     bottom.plot(robots, robots, color="#999999", lw=0.8, ls="--", label="the whole team")
     bottom.set_ylabel("robots near the nest", color=QUEUE_COLOUR)
     bottom.set_xlabel("robots")
+    bottom.set_xticks(robots)
+    bottom.tick_params(axis="x", labelsize=7)
     bottom.set_ylim(bottom=0)
     share = bottom.twinx()
     avoid = [_value(s["nest"]["avoidance_active_frac_by_distance"][NEAR_BAND]) for s in sizes]
