@@ -83,6 +83,8 @@ BAD_INPUT = {
     "no trials": (["--trials", "0"], "--trials"),
     "negative duration": (["--duration", "-5"], "--duration"),
     "negative seed": (["--seed", "-1"], "--seed"),
+    "tick not dividing 0.5 s": (["--tick", "0.3"], "trial.tick: must divide the 0.5 s"),
+    "unknown start": (["--start", "ring"], "--start = 'ring'; allowed: nest, edge"),
 }
 
 
@@ -91,6 +93,17 @@ def test_bad_input_exits_2_naming_the_option_and_writes_nothing(tmp_path, args, 
     out = tmp_path / "curve"
     res = invoke("teamsize", "--trials", "1", "--duration", "10", "--out", str(out), *args)
     assert_refused(res, needle, out)
+
+
+def test_teamsize_tick_and_start_reach_the_trials(tmp_path):
+    out = tmp_path / "curve"
+    res = invoke("teamsize", "--sizes", "8", "--trials", "1", "--seed", "4", "--duration", "30", "--tick",
+                 "0.0625", "--start", "edge", "--out", str(out))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    data = _strict((out / "teamsize.json").read_text())
+    assert data["setup"]["tick_s"] == 0.0625 and data["setup"]["start"] == "edge"
+    cfg = merge(footbot_example(duration=30.0), trial={"robots": 8, "tick": 0.0625, "start": "edge"})
+    assert data["sizes"][0]["deposits"] == [Simulation(cfg, [4]).run(CPFAPolicy())[0].deposited]
 
 
 def test_run_profile_prints_the_nest_measures():

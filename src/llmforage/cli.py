@@ -37,6 +37,7 @@ from llmforage.config import (
     SHIPPED_PARAMS,
     ConfigError,
     SimConfig,
+    footbot_example,
     format_validation_error,
     load_params,
     load_sim_config,
@@ -1214,6 +1215,13 @@ def teamsize(
         int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")
     ] = None,
     duration: Annotated[float, typer.Option(help="simulated seconds per trial")] = 1800.0,
+    tick: Annotated[
+        float, typer.Option(help="integration step, s (CPFA-ARGoS runs at 1/16 = 0.0625 s)")
+    ] = 0.1,
+    start: Annotated[
+        str,
+        typer.Option(help="nest (the reference start-up: every robot first to the nest centre) or edge"),
+    ] = "nest",
     out_dir: Annotated[Path, typer.Option("--out", help="folder for teamsize.json and teamsize.png")] = Path(
         "teamsize"
     ),
@@ -1237,11 +1245,14 @@ def teamsize(
             raise UsageError(f"--seed = {base_seed}; allowed [0, 2^62]")
         if out_dir.exists() and not out_dir.is_dir():
             raise UsageError(f"--out {out_dir}: is a file, not a folder")
-        team_size_configs(team, duration=duration)  # every team fits the arena, before anything runs
+        if start not in ("nest", "edge"):
+            raise UsageError(f"--start = {start!r}; allowed: nest, edge")
+        base = merge(footbot_example(), trial={"tick": tick, "start": start})  # a bad tick: exit 2
+        team_size_configs(team, base, duration)  # every team fits the arena, before anything runs
         with progress_bar(f"team sizes {sizes} × {trials} trials", enabled=not as_json) as bar:
             task = bar.add_task("team-size curve", total=1.0)
             curve = team_size_curve(
-                team, trials, base_seed, duration, progress=lambda f: bar.update(task, completed=f)
+                team, trials, base_seed, duration, base, progress=lambda f: bar.update(task, completed=f)
             )
         out_dir.mkdir(parents=True, exist_ok=True)
         json_path = out_dir / "teamsize.json"

@@ -131,6 +131,7 @@ def team_size_curve(
             "params": cfg.params.model_dump(mode="json"),
             "duration_s": cfg.trial.duration,
             "tick_s": cfg.trial.tick,
+            "start": cfg.trial.start,
             "policy": "cpfa",
             "nest_radius_m": cfg.preset.nest_radius,
         },
