@@ -201,6 +201,16 @@ def _move_one(rb, i, tr, c, px, py, pth, cand, ncand, best, moved):
     moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
 
 
+@njit(cache=True)
+def _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved):
+    """_move_one compiled as a function of its own, for the parallel loop to call (not inlined): numba's
+    parfor pass removes as dead the writes into a record's array fields (``rob.t_state[s] += ...``) made
+    in a loop body when its alias analysis, one pass over the body's blocks in their stored order, meets
+    the array before it has seen that the record is one of the robots.  Whether it does depends on that
+    order, so any edit of the inlined code may flip it; it cannot look inside a call."""
+    _move_one(rb, i, trials[b], consts[0], px, py, pth, cand, ncand, best, moved)
+
+
 @njit(inline="always", cache=True)
 def _clash(rb, i, c, px, py, cand, ncand, moved):
     """Robot i moved and ended overlapping a lower-index robot that also moved, closer than they
@@ -279,7 +289,7 @@ def tick_parallel(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order
     if most > cand.shape[1] - 1:
         return most
     for i in prange(n):
-        _move_one(rb, i, trials[b], consts[0], px, py, pth, cand, ncand, best, moved)
+        _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved)
     for i in prange(n):
         clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
     for i in prange(n):
