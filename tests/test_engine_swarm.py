@@ -13,11 +13,23 @@ import numba
 import numpy as np
 import pytest
 
-from llmforage.config import SWARM_PRESETS, ArenaConfig, ResourceConfig, constant_density_swarm, swarm_preset
+from llmforage.config import (
+    SWARM_PRESETS,
+    ArenaConfig,
+    DecisionConfig,
+    ResourceConfig,
+    constant_density_swarm,
+    merge,
+    swarm,
+    swarm_preset,
+)
 from llmforage.engine import sim as sim_module
 from llmforage.engine.bodies import _gather
+from llmforage.engine.codes import ALLOWED, Event
 from llmforage.engine.neighbours import build, table_mask
+from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.sim import INTRA_MIN_ROBOTS, PARALLEL_MIN_TRIALS, Simulation, kernel_choice
+from llmforage.engine.trajectory import LOG_KINDS
 from llmforage.policies.cpfa import CPFAPolicy
 
 CROWD = constant_density_swarm(300, duration=40.0)  # above INTRA_MIN_ROBOTS: its robots run in parallel
@@ -115,6 +127,94 @@ def test_a_big_trial_is_the_same_on_1_and_2_threads_serial_or_parallel_alone_or_
     np.testing.assert_array_equal(traj.poses[:, 1, :n], ref.poses[:, 0], err_msg="in a batch")
     assert res[1].deposited == ref_res[0].deposited
     assert ref_res[0].remaining < CROWD.resources.count  # it foraged: the comparison covered pickups
+
+
+class Pipelined:
+    """An LLM-style policy: every allowed action in turn (by the request's uniforms, so infeasible site and
+    pheromone choices too), answered ``latency`` s late and asynchronously, each answer in only after a few
+    polls, so robots wait with their requests out while the trial goes on."""
+
+    name = "pipelined"
+
+    def __init__(self, latency: float = 1.3, polls: int = 3) -> None:
+        self.latency = latency
+        self.polls = polls
+
+    def decide(self, batch: DecisionBatch) -> Actions:
+        action = np.empty(len(batch), dtype=np.int8)
+        for q, (event, u) in enumerate(zip(batch.event, batch.uniforms[:, 0], strict=True)):
+            allowed = sorted(int(a) for a in ALLOWED[Event(int(event))])
+            action[q] = allowed[int(u * len(allowed))]
+        return Actions(action=action, latency=np.full(len(batch), self.latency))
+
+    def planned_latency(self, batch: DecisionBatch) -> np.ndarray:
+        return np.full(len(batch), self.latency)
+
+    def submit(self, batch: DecisionBatch):
+        policy = self
+
+        class Handle:
+            polled = 0
+
+            def done(self) -> bool:
+                self.polled += 1
+                return self.polled > policy.polls
+
+            def result(self) -> Actions:
+                return policy.decide(batch)
+
+        return Handle()
+
+
+# 300 foot-bots, their items within 4 m of the nest: pickups, deposits, pheromones, give-ups and informed
+# trips within minutes; the event log on (record_every=1)
+BUSY = merge(swarm(300, 20.0, 3000, duration=300.0), params={"p_r": 0.05, "p_s": 0.3})
+BUSY_ITEMS = np.random.default_rng(5).uniform(-4.0, 4.0, (3000, 2))
+STARVING = BUSY.model_copy(update={"decisions": DecisionConfig(starvation=True, t_s=10.0, t_q=5.0)})
+
+
+def _final(cfg, policy, threads, choice, monkeypatch):
+    """A recorded trial's frames, events, results and final arrays, run with ``choice`` forced."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    monkeypatch.setattr(sim_module, "kernel_choice", lambda *a, **k: choice)
+    try:
+        sim = Simulation(cfg, [7], record_every=1, layouts=[BUSY_ITEMS])
+        results = sim.run(policy)
+    finally:
+        monkeypatch.undo()
+        numba.set_num_threads(before)
+    traj = sim.trajectory()
+    arrays = {
+        "poses": traj.poses, "robot_state": traj.robot_state, "carrying": traj.carrying,
+        "deposited": traj.deposited, "remaining": traj.remaining, "events": traj.events[0], "rng": sim.rng,
+        "ialive": sim.ialive, "tick": sim.tick,
+        **{f"robots.{f}": sim.robots[f] for f in sim.robots.dtype.names},
+        **{f"trials.{f}": sim.trials[f] for f in sim.trials.dtype.names},
+        **{f"pher.{f}": sim.pher[f] for f in sim.pher.dtype.names},
+    }  # fmt: skip
+    return arrays, results
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+@pytest.mark.parametrize(("cfg", "policy"), [(BUSY, CPFAPolicy), (STARVING, Pipelined)], ids=["cpfa", "llm"])
+def test_the_parallel_logic_is_the_serial_logic(cfg, policy, monkeypatch):
+    """With robots in parallel, the quiet robots' logic runs on every thread before the others' in index
+    order (controller_reference.logic_parallel): every frame, event, result and final array is the serial
+    kernel's, on 1 and on 2 threads."""
+    assert cfg.trial.robots >= INTRA_MIN_ROBOTS
+    ref, ref_res = _final(cfg, policy(), 1, "serial", monkeypatch)
+    kinds = {k: int((ref["events"][:, 2] == i).sum()) for i, k in enumerate(LOG_KINDS)}
+    assert min(kinds.values()) >= 10, kinds  # every kind of logged step, many times
+    assert ref_res[0].deposited >= 10 and ref_res[0].requests >= 20
+    if cfg.decisions.starvation:  # starvation requests, answered by continuing or going home
+        assert np.count_nonzero(ref["robots.starve_n"]) > 0
+    for threads in (1, 2):
+        got, res = _final(cfg, policy(), threads, "robots", monkeypatch)
+        assert res == ref_res, threads
+        for name, want in ref.items():
+            np.testing.assert_array_equal(got[name], want, err_msg=f"{name}, {threads} threads")
 
 
 @pytest.mark.slow

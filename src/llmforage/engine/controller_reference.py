@@ -35,9 +35,9 @@ from llmforage.engine.cpfa_logic import (
     take_item,
 )
 from llmforage.engine.items import near
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import njit, prange
 from llmforage.engine.motion_reference import SEARCH_REACHED_SQ, TARGET_TOL, set_target, stop
-from llmforage.engine.rng import normal, uniform
+from llmforage.engine.rng import normal, peek_uniform, uniform
 from llmforage.engine.state import (
     DEPARTING,
     EV_STARVATION,
@@ -82,59 +82,90 @@ def informed_step(rob, rng, tr, c, b, r):
 
 
 @njit(inline="always", cache=True)
-def robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+def decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, quiet_only):
+    """Robot r's decision logic at time t, after its nest bookkeeping.
+
+    With ``quiet_only`` the robot acts only where its logic reads and writes nothing but its own record
+    and random stream, and the trial's constants (a quiet robot; returns False).  Anywhere else it stops
+    before touching anything and returns True (deferred): the items it would pick up, the pheromones, the
+    trial's counters, the event log or a decision request.  Such guards sit right before each of those
+    actions.  A quiet robot's logic does not depend on the other robots' logic of the same tick, so the
+    quiet ones may run in any order before the deferred ones run in index order (logic_parallel).  The one
+    shared thing a quiet robot reads is ``ialive``, when its pickup query finds nothing: items only
+    disappear within a tick, so the robots before it in index order could not have made it find one."""
     rob = rb[r]
-    nest_bookkeeping(rob, c, t, c.dt)
     state = rob.state
     if state == WAITING:
         if rob.req == REQ_NONE and t >= rob.wait_until - 1e-9:
+            if quiet_only:
+                return True  # the action logs, may read pheromones and count an infeasible one
             execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
-        return
+        return False
     if state == DEPARTING:
         dx = rob.tx - rob.x
         dy = rob.ty - rob.y
         dist = math.sqrt(dx * dx + dy * dy)
         if rob.informed == 0:
             if check:
-                if not (rob.tx == 0.0 and rob.ty == 0.0) and uniform(rng, b, r) < tr.p_s:
+                away = not (rob.tx == 0.0 and rob.ty == 0.0)
+                if quiet_only and log and away and peek_uniform(rng, b, r) < tr.p_s:
+                    return True  # begin_search logs
+                if away and uniform(rng, b, r) < tr.p_s:
                     stop(rob)
                     begin_search(rob, c, 0, t, b, r, ev, ev_n, log)
                     uninformed_step(rob, rng, tr, c, b, r)
                 elif dist < TARGET_TOL:
                     random_edge_target(rob, rng, tr, b, r, t)
         elif dist < TARGET_TOL:
+            if quiet_only and log:
+                return True  # begin_search logs
             begin_search(rob, c, 1, t, b, r, ev, ev_n, log)
     elif state == SEARCHING:
         if not check:
-            return
+            return False
         _count, _nearest, item = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.pick_r, False)
         if item >= 0:
+            if quiet_only:
+                return True  # a pickup: the items, the trial's count, the log
             ialive[b, item] = 0
             around, _n, _f = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.dens_r, False)
             take_item(rob, tr, b, r, item, 1 + around, rob.x, rob.y, t, ev, ev_n, log)
             rob.state = SURVEYING
             rob.survey_n = 0
             set_target(rob, tr, c, 0.0, 0.0)
-            return
+            return False
         if c.starvation == 1:
             if rob.search_el >= rob.next_starve - 1e-9:
+                if quiet_only:
+                    return True  # a decision request
                 rob.starve_n += 1
                 request(rob, rng, tr, b, r, EV_STARVATION, t, ev, ev_n, log)
-                return
+                return False
         dx = rob.tx - rob.x
         dy = rob.ty - rob.y
         d2 = dx * dx + dy * dy
         if d2 < SEARCH_REACHED_SQ:
+            if quiet_only and log and c.starvation == 0 and peek_uniform(rng, b, r) < tr.p_r:
+                return True  # give_up logs
             if c.starvation == 0 and uniform(rng, b, r) < tr.p_r:
                 give_up(rob, tr, c, b, r, t, 0.0, ev, ev_n, log)
-                return
+                return False
             if rob.informed == 0:
                 uninformed_step(rob, rng, tr, c, b, r)
             elif d2 < TARGET_TOL * TARGET_TOL:
                 informed_step(rob, rng, tr, c, b, r)
     elif state == RETURNING:
         if rob.x * rob.x + rob.y * rob.y < c.nest_r * c.nest_r:
+            if quiet_only:
+                return True  # a deposit, a pheromone, a decision request
             nest_arrival(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+    return False
+
+
+@njit(inline="always", cache=True)
+def robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+    nest_bookkeeping(rb[r], c, t, c.dt)
+    decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, False)
 
 
 @njit(cache=True)
@@ -142,3 +173,31 @@ def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, 
     """The decision logic of every robot of trial b at time t (``check``: a 0.5 s check)."""
     for r in range(tr.n_robots):
         robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log)
+
+
+@njit(cache=True)
+def _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+    # Robot r's nest bookkeeping and, if it is quiet, its decision (True: deferred).  A function of its own
+    # for the parallel loop to call, not inlined: see engine.bodies._move_apart.
+    c = consts[0]
+    nest_bookkeeping(rb[r], c, t, c.dt)
+    tr = trials[b]
+    return decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, True)
+
+
+@njit(parallel=True, cache=True)
+def logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log,
+                   deferred):  # fmt: skip
+    """As logic (the same result): every robot's nest bookkeeping and the quiet robots' decisions spread
+    over numba's threads, then the deferred robots' decisions one after another in index order
+    (``deferred``: scratch of n_robots entries).  Records are taken from their arrays inside the loop:
+    numba cannot pass a record into a parallel loop."""
+    n = trials[b].n_robots
+    for r in prange(n):
+        deferred[r] = _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t,
+                                   check, ev, ev_n, log)  # fmt: skip
+    tr = trials[b]
+    c = consts[0]
+    for r in range(n):
+        if deferred[r]:
+            decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, False)

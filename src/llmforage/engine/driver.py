@@ -14,7 +14,9 @@ One engine tick of trial b at time t = tick * dt:
 A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch:
 trials run in parallel (numba prange) for large batches, and the robots of a big trial run in parallel
 inside each pass (``intra``) when the batch has fewer trials than threads; both give the same result as a
-single thread.
+single thread.  With ``intra`` the logic runs in parallel too, for the robots whose logic this tick touches
+nothing but their own record and random stream, before the others' in index order
+(controller_reference.logic_parallel).
 """
 
 from __future__ import annotations
@@ -120,6 +122,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
     best = np.empty((n, N_RAYS))
     moved = np.empty(n, np.uint8)
     clash = np.empty(n, np.uint8)
+    deferred = np.empty(n, np.uint8)  # the robots whose logic runs after the quiet ones' (intra)
     while True:
         i = tick[b]
         t = i * dt
@@ -130,7 +133,10 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
             tr.awaiting = 0
             before = tr.n_req
             check = i % c.check_every == 0
-            if c.controller == REFERENCE:
+            if c.controller == REFERENCE and intra:
+                controller_reference.logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems,
+                                                    pher, b, t, check, ev, ev_n, log, deferred)  # fmt: skip
+            elif c.controller == REFERENCE:
                 controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
                                            ev, ev_n, log)  # fmt: skip
             else:

@@ -15,15 +15,27 @@ from llmforage.engine.state import TWO_PI
 
 
 @njit(inline="always", cache=True)
-def uniform(rng, b, r):
-    """U[0, 1) from robot (b, r)'s splitmix64 stream."""
-    s = rng[b, r] + np.uint64(0x9E3779B97F4A7C15)
-    rng[b, r] = s
+def _draw(s):
+    # splitmix64's output for state s, as a U[0, 1) of 53 bits
     z = s
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
     z = z ^ (z >> np.uint64(31))
     return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(inline="always", cache=True)
+def uniform(rng, b, r):
+    """U[0, 1) from robot (b, r)'s splitmix64 stream."""
+    s = rng[b, r] + np.uint64(0x9E3779B97F4A7C15)
+    rng[b, r] = s
+    return _draw(s)
+
+
+@njit(inline="always", cache=True)
+def peek_uniform(rng, b, r):
+    """The U[0, 1) that the next ``uniform(rng, b, r)`` will return, without drawing it."""
+    return _draw(rng[b, r] + np.uint64(0x9E3779B97F4A7C15))
 
 
 @njit(inline="always", cache=True)
