@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from llmforage.engine.counters import credit
 from llmforage.engine.jit import njit, prange
@@ -138,13 +139,19 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
             row[k] = min(row[k], s if hit else np.inf)
     if near == 0:
         return np.nan
+    # the rays that hit, as bits (branch-free), then one exp per hit ray in ray order: a test per ray
+    # would mispredict about half the time in a crowd
+    hits = 0
+    for k in range(N_RAYS):
+        hits |= np.int64(row[k] < np.inf) << k
     vx = 0.0
     vy = 0.0
-    for k in range(N_RAYS):
-        if row[k] < np.inf:
-            reading = math.exp(-row[k])
-            vx += reading * RAY_COS[k]
-            vy += reading * RAY_SIN[k]
+    while hits != 0:
+        k = trailing_zeros(hits)
+        hits &= hits - 1
+        reading = math.exp(-row[k])
+        vx += reading * RAY_COS[k]
+        vy += reading * RAY_SIN[k]
     if vx == 0.0 and vy == 0.0:
         return np.nan
     return math.atan2(vy, vx)
