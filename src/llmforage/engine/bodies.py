@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from llmforage.engine.counters import credit
 from llmforage.engine.jit import njit, prange
@@ -138,13 +139,19 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
             row[k] = min(row[k], s if hit else np.inf)
     if near == 0:
         return np.nan
+    # the rays that hit, as bits (branch-free), then one exp per hit ray in ray order: a test per ray
+    # would mispredict about half the time in a crowd
+    hits = 0
+    for k in range(N_RAYS):
+        hits |= np.int64(row[k] < np.inf) << k
     vx = 0.0
     vy = 0.0
-    for k in range(N_RAYS):
-        if row[k] < np.inf:
-            reading = math.exp(-row[k])
-            vx += reading * RAY_COS[k]
-            vy += reading * RAY_SIN[k]
+    while hits != 0:
+        k = trailing_zeros(hits)
+        hits &= hits - 1
+        reading = math.exp(-row[k])
+        vx += reading * RAY_COS[k]
+        vy += reading * RAY_SIN[k]
     if vx == 0.0 and vy == 0.0:
         return np.nan
     return math.atan2(vy, vx)
@@ -199,6 +206,16 @@ def _move_one(rb, i, tr, c, px, py, pth, cand, ncand, best, moved):
     if rob.x != x0 or rob.y != y0:
         rob.x, rob.y = _contact(i, x0, y0, rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
     moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
+
+
+@njit(cache=True)
+def _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved):
+    """_move_one compiled as a function of its own, for the parallel loop to call (not inlined): numba's
+    parfor pass removes as dead the writes into a record's array fields (``rob.t_state[s] += ...``) made
+    in a loop body when its alias analysis, one pass over the body's blocks in their stored order, meets
+    the array before it has seen that the record is one of the robots.  Whether it does depends on that
+    order, so any edit of the inlined code may flip it; it cannot look inside a call."""
+    _move_one(rb, i, trials[b], consts[0], px, py, pth, cand, ncand, best, moved)
 
 
 @njit(inline="always", cache=True)
@@ -279,7 +296,7 @@ def tick_parallel(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order
     if most > cand.shape[1] - 1:
         return most
     for i in prange(n):
-        _move_one(rb, i, trials[b], consts[0], px, py, pth, cand, ncand, best, moved)
+        _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved)
     for i in prange(n):
         clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
     for i in prange(n):

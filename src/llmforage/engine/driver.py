@@ -18,7 +18,9 @@ nest of step 3.
 A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch:
 trials run in parallel (numba prange) for large batches, and the robots of a big trial run in parallel
 inside each pass (``intra``) when the batch has fewer trials than threads; both give the same result as a
-single thread.
+single thread.  With ``intra`` the logic runs in parallel too, for the robots whose logic this tick touches
+nothing but their own record and random stream, before the others' in index order
+(controller_reference.logic_parallel).
 """
 
 from __future__ import annotations
@@ -127,8 +129,10 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
     clash = np.empty(n, np.uint8)
     # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
     band = np.empty(n, np.int64)
+    near = np.empty(n, np.int64)
     trigger0 = np.empty(n)
     active0 = np.empty(n)
+    deferred = np.empty(n, np.uint8)  # the robots whose logic runs after the quiet ones' (intra)
     while True:
         i = tick[b]
         t = i * dt
@@ -140,7 +144,10 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
             before = tr.n_req
             deposited = tr.deposited
             check = i % c.check_every == 0
-            if c.controller == REFERENCE:
+            if c.controller == REFERENCE and intra:
+                controller_reference.logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems,
+                                                    pher, b, t, check, ev, ev_n, log, deferred)  # fmt: skip
+            elif c.controller == REFERENCE:
                 controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
                                            ev, ev_n, log)  # fmt: skip
             else:
@@ -156,7 +163,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
             return
         if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
             return
-        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
+        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, near, trigger0, active0, intra)
         if c.controller == REFERENCE:
             while True:
                 if intra:
@@ -171,7 +178,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
                 cand = np.empty((n, need + NEIGHBOUR_ROOM + 1), np.int32)
         else:
             controller_continuous.move(rb, tr, c)
-        after_tick(rb, tr, nest_band, b, band, trigger0, active0)
+        after_tick(rb, tr, nest_band, b, band, trigger0, active0, intra)
         tick[b] = i + 1
         tr.logic_done = 0
 
