@@ -129,7 +129,6 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
     clash = np.empty(n, np.uint8)
     # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
     band = np.empty(n, np.int64)
-    near = np.empty(n, np.int64)
     trigger0 = np.empty(n)
     active0 = np.empty(n)
     deferred = np.empty(n, np.uint8)  # the robots whose logic runs after the quiet ones' (intra)
@@ -163,7 +162,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
             return
         if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
             return
-        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, near, trigger0, active0, intra)
+        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
         if c.controller == REFERENCE:
             while True:
                 if intra:
@@ -178,7 +177,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
                 cand = np.empty((n, need + NEIGHBOUR_ROOM + 1), np.int32)
         else:
             controller_continuous.move(rb, tr, c)
-        after_tick(rb, tr, nest_band, b, band, trigger0, active0, intra)
+        after_tick(rb, tr, nest_band, b, band, trigger0, active0)
         tick[b] = i + 1
         tr.logic_done = 0
 

@@ -2,9 +2,9 @@
 (issue 11, item 4 "Nest measures"; cpfa-reference-mechanics.md, "Forage range, start-up, nest" and
 "Collision avoidance").
 
-Counted by the trial driver (engine.driver) on every tick, exactly, never from sub-sampled frames: each
-robot's own part (its band, its avoidance this tick) may run on every thread of a big trial, the sums run
-in the trial's serial code in index order, so they do not depend on the thread count or on the batch:
+Counted by the trial driver (engine.driver) on every tick, exactly, never from sub-sampled frames, in the
+trial's own serial code (never inside the bodies' parallel passes), so they do not depend on the thread
+count or on the batch:
 
 - **throughput**: deposits, by the tick of the deposit, in bins of ``DEPOSIT_BIN_S`` (a deposit in the
   trial's very last logic, at t = duration, counts in the last bin);
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from llmforage.engine.jit import njit, prange
+from llmforage.engine.jit import njit
 
 #: The queue counts robots whose centre is closer than this to the nest centre, m.
 QUEUE_RADIUS_M = 1.0
@@ -61,92 +61,45 @@ def count_deposits(nest_dep, b, i, c, deposits):
 
 
 @njit(inline="always", cache=True)
-def _robot_before(rb, r, r2, band, near, trigger0, active0):
-    rob = rb[r]
-    d2 = rob.x * rob.x + rob.y * rob.y
-    near[r] = 1 if d2 < r2 else 0
-    k = 0
-    for e2 in _EDGES_SQ:
-        if d2 >= e2:
-            k += 1
-    band[r] = k
-    trigger0[r] = rob.avoid_trigger_t
-    active = 0.0
-    for s in range(rob.t_avoid.shape[0]):
-        active += rob.t_avoid[s]
-    active0[r] = active
-
-
-@njit(inline="always", cache=True)
-def _robot_after(rb, r, trigger0, active0):
-    # the tick's avoidance, in place of the counters at its start
-    rob = rb[r]
-    trigger0[r] = rob.avoid_trigger_t - trigger0[r]
-    active = 0.0
-    for s in range(rob.t_avoid.shape[0]):
-        active += rob.t_avoid[s]
-    active0[r] = active - active0[r]
-
-
-@njit(cache=True)
-def _robot_before_apart(rb, r, r2, band, near, trigger0, active0):
-    # a function of its own for the parallel loop to call, not inlined (see engine.bodies._move_apart)
-    _robot_before(rb, r, r2, band, near, trigger0, active0)
-
-
-@njit(cache=True)
-def _robot_after_apart(rb, r, trigger0, active0):
-    _robot_after(rb, r, trigger0, active0)
-
-
-@njit(parallel=True, cache=True)
-def _before_parallel(rb, n, r2, band, near, trigger0, active0):
-    for r in prange(n):
-        _robot_before_apart(rb, r, r2, band, near, trigger0, active0)
-
-
-@njit(parallel=True, cache=True)
-def _after_parallel(rb, n, trigger0, active0):
-    for r in prange(n):
-        _robot_after_apart(rb, r, trigger0, active0)
-
-
-@njit(inline="always", cache=True)
-def before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, near, trigger0, active0, intra):
+def before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0):
     """At the start of tick i (the poses its frame records): the queue, each robot's band and its
-    robot-time there, and its avoidance counters so far.  Each robot's own part runs on every thread with
-    ``intra``; the sums run in index order either way, so they are the same."""
-    n = tr.n_robots
-    r2 = c.queue_r * c.queue_r
-    if intra:
-        _before_parallel(rb, n, r2, band, near, trigger0, active0)
-    else:
-        for r in range(n):
-            _robot_before(rb, r, r2, band, near, trigger0, active0)
+    robot-time there, and its avoidance counters so far."""
     dt = c.dt
+    r2 = c.queue_r * c.queue_r
     queue = 0
-    for r in range(n):
-        queue += near[r]
-        nest_band[b, BAND_TIME, band[r]] += dt
+    for r in range(tr.n_robots):
+        rob = rb[r]
+        d2 = rob.x * rob.x + rob.y * rob.y
+        if d2 < r2:
+            queue += 1
+        k = 0
+        for e2 in _EDGES_SQ:
+            if d2 >= e2:
+                k += 1
+        band[r] = k
+        nest_band[b, BAND_TIME, k] += dt
+        trigger0[r] = rob.avoid_trigger_t
+        active = 0.0
+        for s in range(rob.t_avoid.shape[0]):
+            active += rob.t_avoid[s]
+        active0[r] = active
     nest_queue[b, min(i // c.queue_bin, nest_queue.shape[1] - 1)] += queue
     if queue > tr.queue_max:
         tr.queue_max = queue
 
 
 @njit(inline="always", cache=True)
-def after_tick(rb, tr, nest_band, b, band, trigger0, active0, intra):
+def after_tick(rb, tr, nest_band, b, band, trigger0, active0):
     """After the bodies' tick: the avoidance it cost each robot, to the band the robot started it in."""
-    n = tr.n_robots
-    if intra:
-        _after_parallel(rb, n, trigger0, active0)
-    else:
-        for r in range(n):
-            _robot_after(rb, r, trigger0, active0)
-    for r in range(n):
-        if trigger0[r] != 0.0:
-            nest_band[b, BAND_TRIGGER, band[r]] += trigger0[r]
-        if active0[r] != 0.0:
-            nest_band[b, BAND_ACTIVE, band[r]] += active0[r]
+    for r in range(tr.n_robots):
+        rob = rb[r]
+        if rob.avoid_trigger_t != trigger0[r]:
+            nest_band[b, BAND_TRIGGER, band[r]] += rob.avoid_trigger_t - trigger0[r]
+        active = 0.0
+        for s in range(rob.t_avoid.shape[0]):
+            active += rob.t_avoid[s]
+        if active != active0[r]:
+            nest_band[b, BAND_ACTIVE, band[r]] += active - active0[r]
 
 
 def _ticks_in_bins(ticks_done: int, ticks_per_bin: int, bins: int) -> list[int]:
