@@ -43,6 +43,7 @@ from llmforage.engine.motion_reference import (
     integrate,
 )
 from llmforage.engine.neighbours import bucket, build
+from llmforage.engine.physics import slide_off
 from llmforage.engine.state import WAITING, WHEEL_ZERO
 
 
@@ -167,17 +168,7 @@ def _contact(i, x0, y0, x1, y1, px, py, cand, ncand, wall, radius):
         return nx, ny
     for m in range(ncand[i]):
         j = cand[i, m]
-        ox = px[j] - x0
-        oy = py[j] - y0
-        if (nx - x0 - ox) ** 2 + (ny - y0 - oy) ** 2 < two_r2:
-            od = math.sqrt(ox * ox + oy * oy)
-            if od > 1e-12:
-                ux = ox / od
-                uy = oy / od
-                push = (nx - x0) * ux + (ny - y0) * uy
-                if push > 0.0:
-                    nx -= push * ux
-                    ny -= push * uy
+        nx, ny = slide_off(nx, ny, x0, y0, px[j] - x0, py[j] - y0, two_r2)
     # the slide may have carried the robot back past a wall
     nx = min(max(nx, -wall), wall)
     ny = min(max(ny, -wall), wall)
