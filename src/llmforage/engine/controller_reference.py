@@ -89,8 +89,11 @@ def decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, 
     and random stream, and the trial's constants (a quiet robot; returns False).  Anywhere else it stops
     before touching anything and returns True (deferred): the items it would pick up, the pheromones, the
     trial's counters, the event log or a decision request.  Such guards sit right before each of those
-    actions.  A quiet robot's logic does not depend on the other robots' logic of the same tick, so the
-    quiet ones may run in any order before the deferred ones run in index order (logic_parallel).  The one
+    actions (with the event log on, a random draw that decides whether the robot logs is peeked first).
+
+    No robot's logic reads another robot's record or stream, so a quiet robot's logic does not depend on
+    the others' logic of the same tick, nor theirs on its: the quiet ones may run in any order before the
+    deferred ones run in index order (logic_parallel), with the result of all in index order.  The one
     shared thing a quiet robot reads is ``ialive``, when its pickup query finds nothing: items only
     disappear within a tick, so the robots before it in index order could not have made it find one."""
     rob = rb[r]
@@ -190,8 +193,10 @@ def logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems, pher,
                    deferred):  # fmt: skip
     """As logic (the same result): every robot's nest bookkeeping and the quiet robots' decisions spread
     over numba's threads, then the deferred robots' decisions one after another in index order
-    (``deferred``: scratch of n_robots entries).  Records are taken from their arrays inside the loop:
-    numba cannot pass a record into a parallel loop."""
+    (``deferred``: scratch of n_robots entries; see decide).  A deferred robot's bookkeeping runs before the
+    decisions of the robots before it instead of after them: it touches only its own record, which theirs
+    never read.  Records are taken from their arrays inside the loop: numba cannot pass a record into a
+    parallel loop."""
     n = trials[b].n_robots
     for r in prange(n):
         deferred[r] = _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t,
