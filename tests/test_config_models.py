@@ -307,7 +307,15 @@ PRESET_SPEC = {
     # name: (linear m/s, angular rad/s, radius, pickup radius, nest radius, motion, walls, start)
     "turtlebot3": (0.3, 1.0, 0.105, 0.3, 0.5, "continuous", True, "grid"),
     # the foot-bot: 16 cm/s wheels, +-8 cm/s on a 0.14 m axis when turning (8/7 rad/s)
-    "footbot": (0.16, 0.16 / 0.14, 0.085, 0.13, 0.25, "turn_then_go", False, "grid"),
+    "footbot": (0.16, 0.16 / 0.14, 0.085036758, 0.13, 0.25, "turn_then_go", False, "grid"),
+}
+#: name: (mass kg, drive force N, friction between two bodies, physics step s, solver iterations,
+#: proximity curve, gripper bump m): the foot-bot's are ARGoS 3's (dynamics2d_footbot_model.cpp: 1.6 kg
+#: base and 1.6 / 20 kg gripper, 15 N, 0.7 per shape; footbot_proximity_default_sensor.cpp; 16 ticks of 10
+#: steps, 10 iterations), the TurtleBot's its own body with the same engine (1 kg, traction mu m g, mu = 1)
+CONTACT_SPEC = {
+    "turtlebot3": (1.0, 9.81, 0.49, 1 / 160, 10, "exponential", 0.0),
+    "footbot": (1.68, 15.0, 0.49, 1 / 160, 10, "footbot", 0.01),
 }
 
 
@@ -319,6 +327,10 @@ def test_robot_presets_match_the_spec(name):
     # One search step = the preset's speed over a 0.5 s check (0.08 m foot-bot, 0.15 m TurtleBot).
     assert p.search_step == pytest.approx(p.linear_speed * 0.5)
     assert p.density_radius == pytest.approx(math.sqrt(0.08))
+    *numbers, curve, bump = CONTACT_SPEC[name]
+    got = (p.mass, p.drive_force, p.contact_friction, p.physics_step, p.solver_iterations)
+    assert got == pytest.approx(tuple(numbers), rel=1e-12)
+    assert (p.proximity_curve, p.gripper_bump) == (curve, bump)
 
 
 def test_paper_grid_and_footbot_example():

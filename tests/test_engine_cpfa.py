@@ -516,7 +516,10 @@ def test_site_fidelity_returns_to_the_remembered_site():
 
 def test_p_r_one_gives_up_at_the_first_check():
     cfg = merge(paper_cell(6, 8.0, "random", duration=900.0), params={"p_r": 1.0})
-    _sim, traj = _run([cfg] * 8, list(range(71, 79)), CPFAPolicy())
+    _sim, traj = _run([cfg] * 8, list(range(71, 79)), CPFAPolicy(), record_every=5)
+    preset = cfg.preset
+    # a robot this far from every other cannot be pushed off its step target within the 0.5 s
+    alone = 2 * preset.radius + 2 * (preset.linear_speed + preset.angular_speed * preset.radius) * 0.5
     searches = {0.0: 0, 1.0: 0}
     for b in range(traj.n_trials):
         ev = traj.events[b]
@@ -529,12 +532,20 @@ def test_p_r_one_gives_up_at_the_first_check():
             if nxt[2] == KIND["give_up"]:
                 assert nxt[3] == 0.0  # a p_r give-up, not a RETURN_FOR_INFO
             if ev[i, 3] == 0.0:
-                # Uninformed searches start on a check: the next check is 0.5 s later.
-                assert delay == pytest.approx(0.5, abs=1e-9)
+                # Uninformed searches start on a check, and the next check, 0.5 s later, finds the robot
+                # within 0.224 m of its 0.08 m step: it gives up there, unless another robot has pushed
+                # it off its step
+                frame = int(round(ev[i, 0] / (traj.dt * traj.record_every)))
+                xy = traj.poses[frame, b, : traj.robots[b], :2].astype(np.float64)
+                gap = np.hypot(*(xy - xy[int(ev[i, 1])]).T)
+                gap[int(ev[i, 1])] = np.inf
+                if gap.min() > alone:
+                    assert delay == pytest.approx(0.5, abs=1e-9)
+                    searches[0.0] += 1
             else:
                 # Informed ones start on arrival, between checks.
                 assert -1e-9 <= delay <= 0.5 + traj.dt + 1e-9
-            searches[ev[i, 3]] += 1
+                searches[1.0] += 1
     assert searches[0.0] > 100 and searches[1.0] > 2
 
 

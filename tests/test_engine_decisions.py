@@ -285,6 +285,17 @@ def test_pheromone_that_expires_during_latency_is_infeasible():
 # --- latency --------------------------------------------------------------------------------------------
 
 
+def _unreachable(traj, cfg, b, r, frames):
+    """Per frame: no other robot of trial b can touch robot r in the tick that starts there (their bodies
+    are farther apart than both can travel in it); only such a robot is surely not pushed."""
+    p = cfg.preset
+    reach = 2 * p.radius + 2 * (p.linear_speed + p.angular_speed * p.radius) * traj.dt + 1e-4
+    xy = traj.poses[frames, b, : traj.robots[b], :2].astype(np.float64)
+    gap = np.hypot(xy[..., 0] - xy[:, r : r + 1, 0], xy[..., 1] - xy[:, r : r + 1, 1])
+    gap[:, r] = np.inf
+    return gap.min(axis=1) > reach
+
+
 @pytest.mark.parametrize("latency", [5.0, 0.37])
 def test_latency_keeps_the_robot_still(latency):
     cfg = paper_cell(6, 8.0, "powerlaw", duration=500.0)
@@ -298,8 +309,12 @@ def test_latency_keeps_the_robot_still(latency):
         end = int(np.ceil((t + latency) / dt - 1e-9))
         if end + 1 >= traj.poses.shape[0]:
             continue
-        window = traj.poses[start : end + 1, b, r]
-        assert np.all(window == window[0]), "a robot moved while waiting for its answer"
+        window = traj.poses[start : end + 1, b, r].astype(np.float64)
+        # its wheels hold it: its heading never changes, and it moves only when another robot pushes it
+        assert np.all(window[:, 2] == window[0, 2]), "a robot turned while waiting for its answer"
+        step = np.hypot(*np.diff(window[:, :2], axis=0).T)
+        alone = _unreachable(traj, cfg, b, r, np.arange(start, end))
+        assert np.all(step[alone] == 0), "a robot moved while waiting for its answer"
         assert np.all(traj.robot_state[start:end, b, r] == int(RobotState.WAITING))
         # Acting at the first tick at or after the release, then moving on.
         ev = _robot_events(traj, b, r)
@@ -330,7 +345,10 @@ def test_other_robots_keep_moving_while_one_waits():
     still = waiting[f] & waiting[f + 1]
     free = ~waiting[f] & ~waiting[f + 1]
     assert still.sum() > 100 and free.sum() > 100
-    assert np.all(step[f][still] == 0)
+    # nobody near enough to push it: it does not move
+    alone = np.stack([_unreachable(traj, cfg, 0, r, f) for r in range(6)], axis=1)
+    assert (still & alone).sum() > 100
+    assert np.all(step[f][still & alone] == 0)
     # The others drive on: they drive or turn in place (the reference controller) in most ticks.
     turn = np.abs(np.diff(traj.poses[:, 0, :6, 2], axis=0))
     assert step[f][free].mean() > 0.003 and ((step[f] > 0) | (turn[f] > 0))[free].mean() > 0.6

@@ -25,6 +25,22 @@ from llmforage.policies.cpfa import CPFAPolicy
 # Recorded poses are float32: a position of a few metres carries ~5e-7 m of rounding.
 F32_EPS = 1e-5
 SEEDS = [11, 12, 13]
+#: How deep two bodies of the reference controller may overlap (m).  As in ARGoS's dynamics2d, nothing
+#: corrects an overlap: a contact exists once two bodies overlap, after one physics step of approach (at
+#: most v / 160 s, under 2 mm), and stops them there; ARGoS's crowds overlap as deep (2 mm at most in 60
+#: foot-bots at the nest).
+PENETRATION = 0.004
+
+
+def _pushable(configs) -> bool:
+    return configs[0].controller == "reference" and configs[0].contact == "dynamics"
+
+
+def _speed_bound(configs) -> float:
+    """The fastest a body moves: its wheels' speed, and for bodies that push each other (engine.dynamics)
+    also the surface speed of a turning robot dragging it."""
+    p = configs[0].preset
+    return p.linear_speed + (p.angular_speed * p.radius if _pushable(configs) else 0.0)
 
 
 def _wrap(a):
@@ -105,18 +121,25 @@ def _limits(configs, traj):
 def test_speed_and_turn_rate_limits(run):
     _name, configs, _sim, traj = run
     preset, step, turn = _limits(configs, traj)
-    assert step.max() <= preset.linear_speed * traj.dt + F32_EPS
+    assert step.max() <= _speed_bound(configs) * traj.dt + F32_EPS
     assert turn.max() <= preset.angular_speed * traj.dt + F32_EPS
     # The limits are reached (the test would notice a robot that never moves).
     assert step.max() > 0.9 * preset.linear_speed * traj.dt
     assert turn.max() > 0.9 * preset.angular_speed * traj.dt
+    # A robot that no other robot can reach within the tick moves no faster than its wheels.
+    free, _d, _poses = _free_moves(
+        configs, traj, margin_ticks=2.0 * _speed_bound(configs) / preset.linear_speed
+    )
+    assert free.sum() > 1000
+    full = np.hypot(*np.diff(traj.poses[..., :2].astype(np.float64), axis=0).transpose(3, 0, 1, 2))
+    assert full[free].max() <= preset.linear_speed * traj.dt + F32_EPS
 
 
 def test_speed_and_turn_rate_limits_at_a_fine_tick(fine_tick_run):
     configs, _sim, traj = fine_tick_run
     preset, step, turn = _limits(configs, traj)
     assert traj.dt == 1 / 32
-    assert step.max() <= preset.linear_speed * traj.dt + F32_EPS
+    assert step.max() <= _speed_bound(configs) * traj.dt + F32_EPS
     assert turn.max() <= preset.angular_speed * traj.dt + F32_EPS
 
 
@@ -235,12 +258,13 @@ def _pairwise_min(xy: np.ndarray, n: int) -> float:
 def test_no_overlap_in_every_frame(run):
     _name, configs, _sim, traj = run
     preset = configs[0].preset
+    depth = PENETRATION if _pushable(configs) else 0.0
     for b in range(traj.n_trials):
         n = int(traj.robots[b])
         xy = traj.poses[:, b, :n, :2].astype(np.float64)
         d = np.hypot(xy[:, :, None, 0] - xy[:, None, :, 0], xy[:, :, None, 1] - xy[:, None, :, 1])
         d[:, np.arange(n), np.arange(n)] = np.inf
-        assert d.min() >= 2 * preset.radius - F32_EPS, (b, d.min())
+        assert d.min() >= 2 * preset.radius - depth - F32_EPS, (b, d.min())
 
 
 @pytest.mark.parametrize("controller", ["reference", "continuous"])
@@ -305,7 +329,7 @@ def test_no_overlap_in_double_precision_every_tick_crowded(name, controller, one
             assert np.abs(xy).max() <= wall + 1e-12
         ticks += 1
     assert ticks >= int(200.0 / sim.dt)
-    assert worst >= 2 * preset.radius - 1e-9
+    assert worst >= 2 * preset.radius - (PENETRATION if _pushable([cfg]) else 1e-9)
     # Crowded: robots do come into contact range.
     assert worst < 2 * preset.radius + 0.05
     assert all(r.deposited > 0 for r in sim.results())

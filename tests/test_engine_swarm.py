@@ -1,8 +1,8 @@
 """Swarms (issue 11): the robot-pair spatial hash, robots in parallel inside a trial, start grids for any N.
 
 The neighbour query is checked against brute force; a big trial's whole trajectory is the same on 1 and 2
-threads, with its robots in parallel and one after another, and alone or in a batch; bodies never end a
-tick overlapping closer than they started, so a crowd that starts apart stays apart.
+threads, with its robots in parallel and one after another, and alone or in a batch; bodies never overlap
+deeper than a physics step's approach, so a crowd that starts apart stays apart.
 """
 
 from __future__ import annotations
@@ -228,7 +228,8 @@ def test_a_crowd_that_starts_apart_stays_apart():
         d = np.hypot(frame[:, None, 0] - frame[None, :, 0], frame[:, None, 1] - frame[None, :, 1])
         d[np.diag_indices(len(frame))] = np.inf
         worst = min(worst, float(d.min()))
-    assert worst >= 2 * radius - 1e-5  # frames are float32
+    # bodies overlap at most by one physics step of approach (test_engine_motion.PENETRATION)
+    assert worst >= 2 * radius - 0.004
     moved = np.hypot(*(xy[-1] - xy[0]).T)
     assert np.median(moved) > 0.5  # the crowd left its start grid (edge start): the check saw it mix
 

@@ -3,6 +3,7 @@
 from llmforage.config.errors import ConfigError, format_validation_error
 from llmforage.config.loading import load_params, load_sim_config, merge, validate
 from llmforage.config.models import (
+    CONTACT_MODELS,
     CONTROLLERS,
     DISTRIBUTIONS,
     PARAM_BOUNDS,
@@ -32,6 +33,7 @@ from llmforage.config.presets import (
 )
 
 __all__ = [
+    "CONTACT_MODELS",
     "CONTROLLERS",
     "DISTRIBUTIONS",
     "PARAM_BOUNDS",

@@ -95,6 +95,23 @@ class RobotPreset(Frozen):
         ge=0.0, le=1.0, description="s the body follows a wheel command late (one physics step)"
     )
     proximity_range: float = Field(0.1, gt=0.0, le=5.0, description="proximity rays beyond the body, m")
+    proximity_curve: Literal["footbot", "exponential"] = Field(
+        description="reading of a ray that hits at distance d: the foot-bot sensor's 0.0100527 / (d + "
+        "0.000163144), 1 below 9.9 mm, or ARGoS's generic exp(-d)"
+    )
+    gripper_bump: float = Field(
+        ge=0.0, le=0.5, description="radius of the bump at the front edge of the body the rays also see, m"
+    )
+    # contact dynamics of the reference controller (engine.dynamics)
+    mass: float = Field(gt=0.0, le=1000.0, description="body mass, kg")
+    drive_force: float = Field(
+        gt=0.0, le=1e5, description="most force the wheels servo the body to its command with, N"
+    )
+    contact_friction: float = Field(ge=0.0, le=10.0, description="friction coefficient between two bodies")
+    physics_step: float = Field(
+        gt=0.0, le=0.1, description="contact solver step, s (ARGoS: 10 steps per 1/16 s tick)"
+    )
+    solver_iterations: int = Field(ge=1, le=1000, description="impulse iterations per physics step")
     # continuous controller
     motion: Literal["continuous", "turn_then_go"]
     safety_distance: float = Field(gt=0.0, le=5.0, description="centre distance at which robots yield, m")
@@ -125,17 +142,35 @@ ROBOT_PRESETS: dict[str, RobotPreset] = {
         forage_clearance=0.1,
         turn_seconds_per_rad=1.0,
         actuation_lag=0.001,
+        # CHOICE: the reference controller's ring as ARGoS's generic proximity sensor (exp(-d)), no bump
+        proximity_curve="exponential",
+        gripper_bump=0.0,
+        # CHOICE, dynamics2d's contact model with the Burger's constants: 1 kg (ROBOTIS e-Manual,
+        # TurtleBot3 Burger specification); drive force = the traction of its wheels on the floor, mu m g
+        # with mu = 1 (the XL430-W250 motors' stall torque, 1.4 N m at 11.1 V on 0.033 m wheels, is 85 N for
+        # the pair, far above traction); friction between two bodies as the foot-bot's; stepped as
+        # dynamics2d steps
+        mass=1.0,
+        drive_force=9.81,
+        contact_friction=0.49,
+        physics_step=1.0 / 160.0,
+        solver_iterations=10,
         motion="continuous",
         safety_distance=0.4,
     ),
     # The foot-bot of CPFA-ARGoS (CPFAExample.xml): wheels 16 cm/s forward and +-8 cm/s turning on a 0.14 m
     # axis, 8/7 rad/s; BaseController commands a turn for 0.105 m x degrees / 8 cm/s = 0.752 s per rad; in
     # dynamics2d (10 sub-steps per 1/16 s tick) the body follows a new wheel command one sub-step late.
+    # Body, sensor and contact constants are ARGoS 3's (file names of its source tree):
+    # dynamics2d_footbot_model.cpp (radius 0.085036758 m, base 1.6 kg + gripper 1.6 / 20 kg, friction
+    # 0.7 per shape, so 0.7 * 0.7 between two robots, max force 15 N of the wheels' pivot joint),
+    # footbot_proximity_default_sensor.cpp (the reading curve), dynamics2d_engine / physics_engine.cpp
+    # (10 steps per tick and 10 solver iterations), and the gripper's 0.01 m disc at the front edge.
     "footbot": RobotPreset(
         name="footbot",
         linear_speed=0.16,
         angular_speed=0.16 / 0.14,
-        radius=0.085,
+        radius=0.085036758,
         pickup_radius=0.13,
         density_radius=math.sqrt(0.08),
         nest_radius=0.25,
@@ -145,12 +180,22 @@ ROBOT_PRESETS: dict[str, RobotPreset] = {
         forage_clearance=0.0,
         turn_seconds_per_rad=0.105 * 180.0 / math.pi / 8.0,
         actuation_lag=1.0 / 160.0,
+        proximity_curve="footbot",
+        gripper_bump=0.01,
+        mass=1.6 + 1.6 / 20.0,
+        drive_force=15.0,
+        contact_friction=0.7 * 0.7,
+        physics_step=1.0 / 160.0,
+        solver_iterations=10,
         motion="turn_then_go",
         safety_distance=0.3,
     ),
 }
 
 CONTROLLERS = ("reference", "continuous")
+#: How the reference controller's bodies touch: dynamics (discs with mass servoed to their wheels by a
+#: bounded force, as ARGoS's dynamics2d) or geometric (a robot's move loses its component towards another).
+CONTACT_MODELS = ("dynamics", "geometric")
 
 DISTRIBUTIONS = ("clustered", "powerlaw", "random")
 #: The paper's resource count per arena side (6 m -> 64, 8 m -> 128, 10 m -> 256).
@@ -198,6 +243,14 @@ class TrialConfig(Frozen):
     duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds")
     tick: float = Field(0.1, gt=0.0, le=0.5, description="integration step, s; must divide 0.5 s")
     seed: int | None = Field(None, ge=0, le=2**62, description="base seed of a run (trial i: seed + i)")
+    start_jitter: float = Field(
+        0.001,
+        ge=0.0,
+        le=0.1,
+        description="each robot's start pose is off its grid pose by up to this (m; and as many rad of "
+        "heading), drawn from the trial's seed: a start grid's exact symmetry, which rounding breaks in "
+        "ARGoS, would otherwise hold forever",
+    )
     start: Literal["nest", "edge"] = Field(
         "nest",
         description="reference controller's first target: nest (CPFA-ARGoS: every robot first drives to the "
@@ -224,6 +277,11 @@ class SimConfig(Frozen):
     robot: Literal["turtlebot3", "footbot"] = "turtlebot3"
     controller: Literal["reference", "continuous"] = Field(
         "reference", description="reference (CPFA-ARGoS mechanics) or continuous (idealised drive)"
+    )
+    contact: Literal["dynamics", "geometric"] = Field(
+        "dynamics",
+        description="reference controller's bodies: dynamics (robots push each other as in ARGoS's "
+        "dynamics2d) or geometric (a move slides along the others, nobody is pushed)",
     )
     arena: ArenaConfig = ArenaConfig()
     resources: ResourceConfig = ResourceConfig()

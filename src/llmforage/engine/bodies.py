@@ -1,37 +1,51 @@
-"""One tick of the reference controller's bodies for a whole trial: sense, move, touch (issue 11;
-cpfa-reference-mechanics.md "Collision avoidance"; spec/cpfa.md "Arena").
+"""One tick of the reference controller's bodies for a whole trial: sense, move, touch
+(docs/reference-mechanics.md "Collision avoidance", "Contacts between robots").
 
 Passes over the robots, every robot's work in a pass reading the others only through the poses at the
 start of the tick (``px, py, pth``) or through the previous pass, so a pass may run its robots in any
 order, on any number of threads, with the same result:
 
 0. **gather**: the robots within ``cell_size`` of each robot's start pose (every query below reaches no
-   further), from the 3 x 3 cells of the spatial hash (engine.neighbours), in a fixed order;
+   further), from the 3 x 3 cells of the spatial hash (engine.neighbours) or, in a small trial, from all
+   robots, in a fixed order;
 1. **move**: the proximity ring of 24 rays from the body edge, ``prox_range`` long, reads the other robots
-   at their start-of-tick poses (CollisionDetection(), every robot, every state); avoidance reacts; the
-   movement layer integrates the tick (engine.motion_reference); the move is cut by contact with the other
-   robots at their start-of-tick poses: its component towards a robot within two radii is removed (it
-   slides along), and if it still ends closer to one than it started, it does not translate.
-2. **clash**: two robots that both moved may have ended overlapping and closer than they started (each
-   was checked against the other's old pose); the one with the higher index is marked, as if the lower
-   one had moved first.  Priority by index is what breaks the symmetric stand-offs of robots started on
-   a symmetric grid, all heading for the origin: marking both would leave a mirror-image pair stuck.
-3. **settle**: a marked robot does not translate this tick (its heading and timers keep what they did).
+   (their bodies and the bump at their front) at their start-of-tick poses (CollisionDetection(), every
+   robot, every state); avoidance reacts; the movement layer runs the tick as if nothing touched the
+   robot (engine.motion_reference), which gives its free path and the velocities its wheels command.
 
-Every robot that keeps its move was checked against the start poses of all and the end poses of those
-that moved before it in index order; a marked robot is back at its start pose, which every check allowed
-for.  So no robot ends a tick closer to another than it started while overlapping it.  A tick costs
-O(R) at any density: each robot looks at its gathered neighbours only.
+Then, with ``contact = "dynamics"`` (engine.dynamics):
+
+2. **screen**: a pair that starts closer than ``contact_reach`` could touch within the tick; it does touch
+   if their free paths come within two radii (plus ``ramp_margin``), or may if one of them is still moving
+   otherwise than its wheels say (it was pushed);
+3. **components** (serial, O(pairs)): the robots linked by pairs that could touch, labelled by their lowest
+   index; a component with a pair that touches, or a robot that was pushed, is solved;
+4. **solve**: every such component through the tick's physics steps, one component per thread, its
+   robots in index order;
+5. **free**: every other robot takes its free path (its wheels' velocity, no contacts).
+
+With ``contact = "geometric"`` (the idealised model, kept for comparison): the move is cut by contact with
+the other robots at their start-of-tick poses: its component towards a robot within two radii is removed
+(it slides along), and if it still ends closer to one than it started, it does not translate; then
+
+2. **clash**: two robots that both moved may have ended overlapping and closer than they started; the one
+   with the higher index is marked, as if the lower one had moved first (index priority breaks the
+   symmetric stand-offs of a symmetric start grid);
+3. **settle**: a marked robot does not translate this tick.  Nobody is ever pushed.
+
+A tick costs O(R) at any density: each robot looks at its gathered neighbours only.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba.cpython.unsafe.numbers import trailing_zeros
 
 from llmforage.engine.counters import credit
+from llmforage.engine.dynamics import go_free, min_gap2, solve
 from llmforage.engine.jit import njit, prange
 from llmforage.engine.motion_reference import (
     AVOID_CONE,
@@ -39,19 +53,90 @@ from llmforage.engine.motion_reference import (
     N_RAYS,
     RAY_COS,
     RAY_SIN,
+    add_piece,
     avoid,
     integrate,
 )
-from llmforage.engine.neighbours import bucket, build
+from llmforage.engine.neighbours import bucket, build, table_mask
 from llmforage.engine.physics import slide_off
-from llmforage.engine.state import WAITING, WHEEL_ZERO
+from llmforage.engine.rng import wrap
+from llmforage.engine.state import GEOMETRIC, PROX_FOOTBOT, WAITING, WHEEL_ZERO
+
+#: Trials of at most this many robots gather their neighbours from all robots: below it the spatial hash
+#: costs more than the distances it saves.
+BRUTE_FORCE_MAX = 48
+#: Neighbours kept per robot at first; a denser crowd grows the room.
+NEIGHBOUR_ROOM = 16
+
+#: Scratch of a trial's bodies (arrays over its robots, reused tick after tick; see make_scratch).
+Scratch = namedtuple(
+    "Scratch",
+    "px py pth cx cy start fill order spx spy mask cand ncand best moved clash pcs npc hot parent root "
+    "count first members local",
+)
+
+
+#: Pieces a robot's span can need (a span ends at the next controller instant): its command, the previous
+#: one still acting for the lag, with room to spare.
+PIECES_ROOM = 8
+
+
+@njit(cache=True)
+def make_scratch(n, room, c):
+    n = max(n, 1)
+    mask = table_mask(n)
+    return Scratch(
+        np.empty(n), np.empty(n), np.empty(n),
+        np.empty(n, np.int64), np.empty(n, np.int64),
+        np.empty(mask + 2, np.int64), np.empty(mask + 1, np.int64),
+        np.empty(n, np.int64), np.empty(n), np.empty(n), mask,
+        np.empty((n, room + 1), np.int32), np.empty(n, np.int32), np.empty((n, N_RAYS)),
+        np.empty(n, np.uint8), np.empty(n, np.uint8),
+        np.empty((n, PIECES_ROOM, 4)), np.zeros(n, np.int64), np.empty(n, np.uint8),
+        np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n + 1, np.int64), np.empty(n + 1, np.int64),
+        np.empty(n, np.int64), np.empty(n, np.int64),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def with_room(s, room):
+    """``s`` with room for ``room`` neighbours per robot."""
+    n = s.px.shape[0]
+    return Scratch(
+        s.px, s.py, s.pth, s.cx, s.cy, s.start, s.fill, s.order, s.spx, s.spy, s.mask,
+        np.empty((n, room + 1), np.int32), s.ncand, s.best, s.moved, s.clash, s.pcs, s.npc, s.hot,
+        s.parent, s.root, s.count, s.first, s.members, s.local,
+    )  # fmt: skip
+
+
+@njit(inline="always", cache=True)
+def sensing_reach(c):
+    """How far (centre to centre) another robot can be seen: the ray's range beyond this body, and the
+    other's body or its bump."""
+    return c.radius + c.prox_range + c.radius + 2.0 * c.bump_r
+
+
+@njit(inline="always", cache=True)
+def contact_reach(c, span):
+    """Two robots that start ``span`` seconds farther apart than this cannot touch in them: neither moves
+    faster than ``v_reach``."""
+    return 2.0 * c.radius + 2.0 * c.v_reach * span
 
 
 @njit(inline="always", cache=True)
 def cell_size(c):
-    """The reach of every query from a start-of-tick pose: the proximity ring (2 r + range) and a contact
-    between two robots that both moved (2 r + twice the distance a tick can cover)."""
-    return max(2.0 * c.radius + c.prox_range, 2.0 * c.radius + 2.0 * c.v * c.dt) * (1.0 + 1e-9) + 1e-12
+    """The reach of every query from a start-of-tick pose: the proximity ring at any instant of the tick
+    (both robots may have moved since its start), a contact between two robots that both move, and
+    (geometric) the clash of two robots that both moved."""
+    reach = max(sensing_reach(c) + 2.0 * c.v_reach * c.dt, contact_reach(c, c.dt))
+    return reach * (1.0 + 1e-9) + 1e-12
+
+
+@njit(inline="always", cache=True)
+def first_sensing(t0, c):
+    """The first controller instant (a multiple of the controller period ``q``, the reference's 16 Hz
+    tick) at or after t0: the ring is read at these instants, whatever the engine's tick."""
+    return math.ceil(t0 / c.q - 1e-6) * c.q
 
 
 @njit(inline="always", cache=True)
@@ -101,17 +186,58 @@ def _gather(i, px, py, cx, cy, start, order, spx, spy, mask, reach2, cand, ncand
 
 
 @njit(inline="always", cache=True)
+def _gather_all(i, n, px, py, reach2, cand, ncand):
+    """As _gather, over every robot of a small trial, in index order."""
+    room = cand.shape[1] - 1
+    count = 0
+    xi = px[i]
+    yi = py[i]
+    for j in range(n):
+        d2 = (px[j] - xi) ** 2 + (py[j] - yi) ** 2
+        cand[i, min(count, room)] = j
+        count += (d2 < reach2) & (j != i)
+    ncand[i] = count
+
+
+@njit(inline="always", cache=True)
+def _rays(lx, ly, r2, body, prox, row):
+    """Each ray's distance from the body edge to a disc of squared radius r2 centred at (lx, ly) in the
+    robot's frame, where it is nearer than what row holds; branch-free, so the 24 rays vectorise: a ray
+    that misses the disc, or meets it only behind the body edge or beyond the range, leaves row as it is."""
+    inside = lx * lx + ly * ly - r2
+    for k in range(N_RAYS):
+        bproj = RAY_COS[k] * lx + RAY_SIN[k] * ly
+        disc = bproj * bproj - inside
+        root = math.sqrt(max(disc, 0.0))
+        s = max(bproj - root, body) - body
+        hit = (disc >= 0.0) & (bproj + root >= body) & (s <= prox)
+        row[k] = min(row[k], s if hit else np.inf)
+
+
+@njit(inline="always", cache=True)
+def reading(s, curve):
+    """What a proximity ray reads with an obstacle at distance s from the body edge: the foot-bot sensor's
+    curve (footbot_proximity_default_sensor.cpp: 1 below 9.9 mm, then 0.0100527 / (s + 0.000163144), 0.1 at
+    the 0.1 m range) or ARGoS's generic exp(-s)."""
+    if curve == PROX_FOOTBOT:
+        return 1.0 if s < 0.009889556 else 0.0100527 / (s + 0.000163144)
+    return math.exp(-s)
+
+
+@njit(inline="always", cache=True)
 def _bearing(i, px, py, pth, cand, ncand, best, c):
-    """The proximity ring of robot i: the bearing (rad) of the mean reading vector of the 24 rays, each
-    reading exp(-distance to the first robot it hits) or 0; nan when nothing is within range."""
+    """The proximity ring of robot i with the robots at poses (px, py, pth): the bearing (rad) of the mean
+    reading vector of the 24 rays, each reading the first robot body or front bump it hits within range
+    (or 0); nan when nothing is."""
     xi = px[i]
     yi = py[i]
     ci = math.cos(pth[i])
     si = math.sin(pth[i])
     body = c.radius
-    reach = 2.0 * body + c.prox_range
+    reach = sensing_reach(c)
     reach2 = reach * reach
     r2 = body * body
+    bump2 = c.bump_r * c.bump_r
     row = best[i]
     near = 0
     for m in range(ncand[i]):
@@ -124,23 +250,17 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
             for k in range(N_RAYS):
                 row[k] = np.inf
         near += 1
-        # the other robot's centre in this robot's frame
+        # the other robot's centre, and its bump's, in this robot's frame
         lx = ox * ci + oy * si
         ly = -ox * si + oy * ci
-        inside = lx * lx + ly * ly - r2
-        prox = c.prox_range
-        for k in range(N_RAYS):
-            # branch-free, so the 24 rays vectorise: a ray that misses the disc, or meets it only behind
-            # the body edge or beyond the range, leaves best as it is
-            bproj = RAY_COS[k] * lx + RAY_SIN[k] * ly
-            disc = bproj * bproj - inside
-            root = math.sqrt(max(disc, 0.0))
-            s = max(bproj - root, body) - body
-            hit = (disc >= 0.0) & (bproj + root >= body) & (s <= prox)
-            row[k] = min(row[k], s if hit else np.inf)
+        _rays(lx, ly, r2, body, c.prox_range, row)
+        if c.bump_r > 0.0:
+            bx = ox + body * math.cos(pth[j])
+            by = oy + body * math.sin(pth[j])
+            _rays(bx * ci + by * si, -bx * si + by * ci, bump2, body, c.prox_range, row)
     if near == 0:
         return np.nan
-    # the rays that hit, as bits (branch-free), then one exp per hit ray in ray order: a test per ray
+    # the rays that hit, as bits (branch-free), then one reading per hit ray in ray order: a test per ray
     # would mispredict about half the time in a crowd
     hits = 0
     for k in range(N_RAYS):
@@ -150,9 +270,9 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
     while hits != 0:
         k = trailing_zeros(hits)
         hits &= hits - 1
-        reading = math.exp(-row[k])
-        vx += reading * RAY_COS[k]
-        vy += reading * RAY_SIN[k]
+        value = reading(row[k], c.prox_curve)
+        vx += value * RAY_COS[k]
+        vy += value * RAY_SIN[k]
     if vx == 0.0 and vy == 0.0:
         return np.nan
     return math.atan2(vy, vx)
@@ -160,7 +280,8 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
 
 @njit(inline="always", cache=True)
 def _contact(i, x0, y0, x1, y1, px, py, cand, ncand, wall, radius):
-    """The admissible end of robot i's move from (x0, y0) to (x1, y1) against the others' start poses."""
+    """Geometric contact: the admissible end of robot i's move from (x0, y0) to (x1, y1) against the
+    others' start poses."""
     two_r2 = 4.0 * radius * radius
     nx = min(max(x1, -wall), wall)
     ny = min(max(y1, -wall), wall)
@@ -181,63 +302,215 @@ def _contact(i, x0, y0, x1, y1, px, py, cand, ncand, wall, radius):
 
 
 @njit(inline="always", cache=True)
-def _move_one(rb, i, tr, c, px, py, pth, cand, ncand, best, moved):
+def _sense_one(rb, i, c, s):
+    """Robot i's CollisionDetection() at a controller instant, the others at their poses of that instant
+    (``px, py, pth``): avoidance reacts to an obstacle within the cone."""
     rob = rb[i]
     if rob.state == WAITING:
-        credit(rob, WHEEL_ZERO, c.dt, 0.0)
-        moved[i] = 0
         return
-    bearing = _bearing(i, px, py, pth, cand, ncand, best, c)
+    bearing = _bearing(i, s.px, s.py, s.pth, s.cand, s.ncand, s.best, c)
     if not np.isnan(bearing) and abs(bearing) <= AVOID_CONE + EPS:
         avoid(rob, c, bearing)
-        rob.avoid_trigger_t += c.dt
-    x0 = px[i]
-    y0 = py[i]
-    integrate(rob, tr, c, c.dt)
-    if rob.x != x0 or rob.y != y0:
-        rob.x, rob.y = _contact(i, x0, y0, rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
-    moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
-
-
-@njit(cache=True)
-def _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved):
-    """_move_one compiled as a function of its own, for the parallel loop to call (not inlined): numba's
-    parfor pass removes as dead the writes into a record's array fields (``rob.t_state[s] += ...``) made
-    in a loop body when its alias analysis, one pass over the body's blocks in their stored order, meets
-    the array before it has seen that the record is one of the robots.  Whether it does depends on that
-    order, so any edit of the inlined code may flip it; it cannot look inside a call."""
-    _move_one(rb, i, trials[b], consts[0], px, py, pth, cand, ncand, best, moved)
+        rob.avoid_trigger_t += c.q
 
 
 @njit(inline="always", cache=True)
-def _clash(rb, i, c, px, py, cand, ncand, moved):
-    """Robot i moved and ended overlapping a lower-index robot that also moved, closer than they
+def _advance_one(rb, i, tr, c, s, span):
+    """Robot i's movement layer through the next ``span`` seconds, free of contacts: its free path and
+    its pieces for the span; with the geometric model, the move cut by contact."""
+    rob = rb[i]
+    s.moved[i] = 0
+    if rob.state == WAITING:
+        credit(rob, WHEEL_ZERO, span, 0.0)
+        s.npc[i] = 0
+        add_piece(s.pcs, s.npc, i, span, 0.0, 0.0, 0.0)  # a waiting robot's wheels hold it still
+        return
+    integrate(rob, tr, c, span, s.pcs, s.npc, i)
+    x0 = s.px[i]
+    y0 = s.py[i]
+    if c.contact == GEOMETRIC and (rob.x != x0 or rob.y != y0):
+        rob.x, rob.y = _contact(i, x0, y0, rob.x, rob.y, s.px, s.py, s.cand, s.ncand, tr.wall, c.radius)
+    s.moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
+
+
+@njit(cache=True)
+def _advance_apart(rb, i, trials, b, consts, s, span):
+    """_advance_one compiled as a function of its own, for the parallel loop to call (not inlined):
+    numba's parfor pass removes as dead the writes into a record's array fields (``rob.t_state[s] +=
+    ...``) made in a loop body when its alias analysis, one pass over the body's blocks in their stored
+    order, meets the array before it has seen that the record is one of the robots.  Whether it does
+    depends on that order, so any edit of the inlined code may flip it; it cannot look inside a call."""
+    _advance_one(rb, i, trials[b], consts[0], s, span)
+
+
+@njit(cache=True)
+def _sense_apart(rb, i, consts, s):
+    # _sense_one as a function of its own for the parallel loop (see _advance_apart)
+    _sense_one(rb, i, consts[0], s)
+
+
+@njit(inline="always", cache=True)
+def _clash(rb, i, c, s):
+    """Geometric: robot i moved and ended overlapping a lower-index robot that also moved, closer than they
     started."""
-    if moved[i] == 0:
+    if s.moved[i] == 0:
         return 0
     two_r2 = 4.0 * c.radius * c.radius
     xi = rb[i].x
     yi = rb[i].y
-    for m in range(ncand[i]):
-        j = cand[i, m]
-        if j >= i or moved[j] == 0:
+    for m in range(s.ncand[i]):
+        j = s.cand[i, m]
+        if j >= i or s.moved[j] == 0:
             continue
         nd2 = (xi - rb[j].x) ** 2 + (yi - rb[j].y) ** 2
-        if nd2 < two_r2 and nd2 < (px[i] - px[j]) ** 2 + (py[i] - py[j]) ** 2:
+        if nd2 < two_r2 and nd2 < (s.px[i] - s.px[j]) ** 2 + (s.py[i] - s.py[j]) ** 2:
             return 1
     return 0
 
 
 @njit(inline="always", cache=True)
-def _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask):
+def _screen(rb, i, c, s, span):
+    """Dynamics: 1 if robot i was pushed (its body is not moving as its wheels say) or its free path comes
+    within two radii (and the servo's ramp) of a higher-index robot's that could touch it in the span."""
+    if rb[i].pushed == 1:
+        return 1
+    reach = contact_reach(c, span)
+    reach2 = reach * reach
+    touch = 2.0 * c.radius + c.ramp_margin
+    touch2 = touch * touch
+    for m in range(s.ncand[i]):
+        j = s.cand[i, m]
+        if j <= i:
+            continue
+        if (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
+            continue
+        if min_gap2(s.pcs, s.npc, i, j, s.px[i], s.py[i], s.px[j], s.py[j]) < touch2:
+            return 1
+    return 0
+
+
+@njit(inline="always", cache=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def _components(n, c, s, span):
+    """Label every robot with the lowest index of its component (``root``: pairs that could touch in the
+    span link robots) and list the components to solve, those with a hot robot: the k-th, k < the count
+    returned, is ``members[first[k]:first[k + 1]]`` (ascending); ``count[root]`` is k + 1 for its root and
+    0 for the root of a component left free.  Serial, O(pairs that could touch)."""
+    parent = s.parent
     for i in range(n):
-        px[i] = rb[i].x
-        py[i] = rb[i].y
-        pth[i] = rb[i].th
-    build(px, py, n, 1.0 / cell_size(c), cx, cy, start, fill, order, mask)
-    for m in range(n):  # start poses in bucket order, so a bucket's scan reads memory in sequence
-        spx[m] = px[order[m]]
-        spy[m] = py[order[m]]
+        parent[i] = i
+    reach = contact_reach(c, span)
+    reach2 = reach * reach
+    for i in range(n):
+        for m in range(s.ncand[i]):
+            j = s.cand[i, m]
+            if j <= i or (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
+                continue
+            a = _find(parent, i)
+            b = _find(parent, j)
+            if a != b:  # the lower index is the root
+                if a < b:
+                    parent[b] = a
+                else:
+                    parent[a] = b
+    root = s.root
+    count = s.count
+    for i in range(n):
+        root[i] = _find(parent, i)
+        count[i] = 0
+    for i in range(n):
+        if s.hot[i] == 1:
+            count[root[i]] = 1
+    ncomp = 0
+    for i in range(n):  # count[r] becomes the component's number + 1 for a solved root r
+        if root[i] == i and count[i] == 1:
+            ncomp += 1
+            count[i] = ncomp
+        elif root[i] == i:
+            count[i] = 0
+    first = s.first
+    for k in range(ncomp + 1):
+        first[k] = 0
+    for i in range(n):
+        k = count[root[i]]
+        if k > 0:
+            first[k] += 1
+    for k in range(ncomp):
+        first[k + 1] += first[k]
+    fill = s.local  # scratch here: the next free place of each component
+    for k in range(ncomp):
+        fill[k] = first[k]
+    for i in range(n):
+        k = count[root[i]] - 1
+        if k >= 0:
+            s.members[fill[k]] = i
+            fill[k] += 1
+    return ncomp
+
+
+@njit(inline="always", cache=True)
+def _solve_component(rb, k, tr, c, s, span):
+    """Component k's pairs that could touch (in index order of their lower robot), then its physics."""
+    lo = s.first[k]
+    size = s.first[k + 1] - lo
+    members = s.members[lo : lo + size]
+    for a in range(size):
+        s.local[members[a]] = a
+    room = 0
+    for a in range(size):
+        room += s.ncand[members[a]]
+    pa = np.empty(room, np.int64)
+    pb = np.empty(room, np.int64)
+    npairs = 0
+    reach = contact_reach(c, span)
+    reach2 = reach * reach
+    for a in range(size):
+        i = members[a]
+        for m in range(s.ncand[i]):
+            j = s.cand[i, m]
+            if j <= i or s.root[j] != s.root[i]:
+                continue
+            if (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
+                continue
+            pa[npairs] = a
+            pb[npairs] = s.local[j]
+            npairs += 1
+    solve(rb, members, size, pa, pb, npairs, s.px, s.py, s.pcs, s.npc, c, tr.wall, span)
+
+
+@njit(cache=True)
+def _solve_apart(rb, k, trials, b, consts, s, span):
+    # _solve_component as a function of its own for the parallel loop (see _advance_apart).
+    _solve_component(rb, k, trials[b], consts[0], s, span)
+
+
+@njit(cache=True)
+def _prepare(rb, n, c, s):
+    for i in range(n):
+        s.px[i] = rb[i].x
+        s.py[i] = rb[i].y
+        s.pth[i] = rb[i].th
+    if n > BRUTE_FORCE_MAX:
+        build(s.px, s.py, n, 1.0 / cell_size(c), s.cx, s.cy, s.start, s.fill, s.order, s.mask)
+        for m in range(n):  # start poses in bucket order, so a bucket's scan reads memory in sequence
+            s.spx[m] = s.px[s.order[m]]
+            s.spy[m] = s.py[s.order[m]]
+
+
+@njit(inline="always", cache=True)
+def _gather_one(i, n, c, s):
+    h = cell_size(c)
+    if n > BRUTE_FORCE_MAX:
+        _gather(i, s.px, s.py, s.cx, s.cy, s.start, s.order, s.spx, s.spy, s.mask, h * h, s.cand, s.ncand)
+    else:
+        _gather_all(i, n, s.px, s.py, h * h, s.cand, s.ncand)
 
 
 @njit(inline="always", cache=True)
@@ -248,50 +521,215 @@ def _most(ncand, n):
     return most
 
 
+@njit(inline="always", cache=True)
+def gather_serial(rb, n, c, s):
+    """Pass 0 and the gathering: start poses, neighbours; 0 or the room ``s.cand`` needs."""
+    _prepare(rb, n, c, s)
+    for i in range(n):
+        _gather_one(i, n, c, s)
+    most = _most(s.ncand, n)
+    return most if most > s.cand.shape[1] - 1 else 0
+
+
+@njit(inline="always", cache=True)
+def _spans(t, sense, end):
+    """The span from t to the next controller instant or the tick's end, and whether it is the last."""
+    upto = min(sense, end)
+    last = upto >= end - 1e-9
+    return (end if last else upto) - t, last
+
+
+@njit(inline="always", cache=True)
+def _snapshot(rb, n, s):
+    # the poses the next span starts from and the ring reads
+    for i in range(n):
+        s.px[i] = rb[i].x
+        s.py[i] = rb[i].y
+        s.pth[i] = rb[i].th
+
+
+@njit(inline="always", cache=True)
+def touch_serial(rb, n, tr, c, s, span):
+    """The passes after a span's move: the robots' free paths (their poses and ``s.pcs``, from ``px,
+    py``) become where the bodies end the span."""
+    if c.contact == GEOMETRIC:
+        for i in range(n):
+            s.clash[i] = _clash(rb, i, c, s)
+        for i in range(n):
+            if s.clash[i] == 1:
+                rb[i].x = s.px[i]
+                rb[i].y = s.py[i]
+        return
+    for i in range(n):
+        s.hot[i] = _screen(rb, i, c, s, span)
+    ncomp = _components(n, c, s, span)
+    for k in range(ncomp):
+        _solve_component(rb, k, tr, c, s, span)
+    for i in range(n):
+        if s.count[s.root[i]] == 0:
+            go_free(rb[i], s.pcs, s.npc, i, tr.wall)
+
+
 @njit(cache=True)
-def tick_serial(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask, cand, ncand,
-                best, moved, clash):  # fmt: skip
-    """Sense, move and touch every robot of trial b through one tick, one robot after another.  Returns
-    0, or (touching nothing) the neighbour room ``cand`` needs when it is too small."""
-    n = trials[b].n_robots
+def tick_serial(rb, trials, b, consts, s, t0):
+    """Sense, move and touch every robot of trial b through the tick [t0, t0 + dt), one robot after
+    another: the ring is read at every controller instant of the tick (the reference's 16 Hz), and the
+    bodies move and touch from one instant to the next.  Returns 0, or (touching nothing) the neighbour
+    room ``s.cand`` needs when it is too small."""
+    tr = trials[b]
+    n = tr.n_robots
     c = consts[0]
-    _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
-    h = cell_size(c)
-    for i in range(n):
-        _gather(i, px, py, cx, cy, start, order, spx, spy, mask, h * h, cand, ncand)
-    most = _most(ncand, n)
-    if most > cand.shape[1] - 1:
-        return most
-    for i in range(n):
-        _move_one(rb, i, trials[b], c, px, py, pth, cand, ncand, best, moved)
-    for i in range(n):
-        clash[i] = _clash(rb, i, c, px, py, cand, ncand, moved)
-    for i in range(n):
-        if clash[i] == 1:
-            rb[i].x = px[i]
-            rb[i].y = py[i]
-    return 0
+    need = gather_serial(rb, n, c, s)
+    if need > 0:
+        return need
+    t = t0
+    end = t0 + c.dt
+    sense = first_sensing(t0, c)
+    while True:
+        if sense <= t + 1e-9:
+            for i in range(n):
+                _sense_one(rb, i, c, s)
+            sense += c.q
+        span, last = _spans(t, sense, end)
+        for i in range(n):
+            _advance_one(rb, i, tr, c, s, span)
+        touch_serial(rb, n, tr, c, s, span)
+        if last:
+            return 0
+        t += span
+        _snapshot(rb, n, s)
+
+
+@njit(cache=True)
+def _gather_apart(i, n, consts, s):
+    # Each parallel loop below calls a function of its own (never inlined): numba's parfor pass can drop,
+    # as dead, writes made in a loop body into arrays it reached through a tuple or a record (see
+    # _advance_apart); it cannot look inside a call.
+    _gather_one(i, n, consts[0], s)
+
+
+@njit(cache=True)
+def _screen_apart(rb, i, consts, s, span):
+    s.hot[i] = _screen(rb, i, consts[0], s, span)
+
+
+@njit(cache=True)
+def _clash_apart(rb, i, consts, s):
+    s.clash[i] = _clash(rb, i, consts[0], s)
+
+
+@njit(cache=True)
+def _settle_apart(rb, i, s):
+    if s.clash[i] == 1:
+        rb[i].x = s.px[i]
+        rb[i].y = s.py[i]
+
+
+@njit(cache=True)
+def _free_apart(rb, i, trials, b, s):
+    if s.count[s.root[i]] == 0:
+        go_free(rb[i], s.pcs, s.npc, i, trials[b].wall)
+
+
+@njit(cache=True)
+def _snapshot_apart(rb, i, s):
+    s.px[i] = rb[i].x
+    s.py[i] = rb[i].y
+    s.pth[i] = rb[i].th
 
 
 @njit(parallel=True, cache=True)
-def tick_parallel(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask, cand,
-                  ncand, best, moved, clash):  # fmt: skip
-    """As tick_serial, the robots of each pass spread over numba's threads (the same result).  Records
-    are taken from their arrays inside the loops: numba cannot pass a record into a parallel loop."""
+def tick_parallel(rb, trials, b, consts, s, t0):
+    """As tick_serial, the robots of each pass (the components of the solve) spread over numba's threads
+    (the same result).  Records are taken from their arrays inside the loops: numba cannot pass a record
+    into a parallel loop."""
     n = trials[b].n_robots
-    _prepare(rb, n, consts[0], px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
-    h = cell_size(consts[0])
+    _prepare(rb, n, consts[0], s)
     for i in prange(n):
-        _gather(i, px, py, cx, cy, start, order, spx, spy, mask, h * h, cand, ncand)
-    most = _most(ncand, n)
-    if most > cand.shape[1] - 1:
+        _gather_apart(i, n, consts, s)
+    most = _most(s.ncand, n)
+    if most > s.cand.shape[1] - 1:
         return most
-    for i in prange(n):
-        _move_apart(rb, i, trials, b, consts, px, py, pth, cand, ncand, best, moved)
-    for i in prange(n):
-        clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
-    for i in prange(n):
-        if clash[i] == 1:
-            rb[i].x = px[i]
-            rb[i].y = py[i]
-    return 0
+    t = t0
+    end = t0 + consts[0].dt
+    sense = first_sensing(t0, consts[0])
+    while True:
+        if sense <= t + 1e-9:
+            for i in prange(n):
+                _sense_apart(rb, i, consts, s)
+            sense += consts[0].q
+        span, last = _spans(t, sense, end)
+        for i in prange(n):
+            _advance_apart(rb, i, trials, b, consts, s, span)
+        if consts[0].contact == GEOMETRIC:
+            for i in prange(n):
+                _clash_apart(rb, i, consts, s)
+            for i in prange(n):
+                _settle_apart(rb, i, s)
+        else:
+            for i in prange(n):
+                _screen_apart(rb, i, consts, s, span)
+            ncomp = _components(n, consts[0], s, span)
+            for k in prange(ncomp):
+                _solve_apart(rb, k, trials, b, consts, s, span)
+            for i in prange(n):
+                _free_apart(rb, i, trials, b, s)
+        if last:
+            return 0
+        t += span
+        for i in prange(n):
+            _snapshot_apart(rb, i, s)
+
+
+@njit(cache=True)
+def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
+    """The bodies of one trial (``rb``, ``trials[0]``) driven by fixed commands (n, 2: forward speed, turn
+    rate) for n_ticks ticks, with no controller (engine.wheels): the poses after every tick into ``out``
+    (ticks + 1, n, 3), the speeds at the end into ``speeds``."""
+    tr = trials[0]
+    c = consts[0]
+    n = tr.n_robots
+    s = make_scratch(n, NEIGHBOUR_ROOM, c)
+    dt = c.dt
+    lag = min(c.lag, dt)
+    for r in range(n):
+        out[0, r, 0] = rb[r].x
+        out[0, r, 1] = rb[r].y
+        out[0, r, 2] = rb[r].th
+    for t in range(n_ticks):
+        while True:
+            need = gather_serial(rb, n, c, s)
+            if need == 0:
+                break
+            s = make_scratch(n, need + NEIGHBOUR_ROOM, c)
+        for r in range(n):
+            rob = rb[r]
+            v = commands[r, 0]
+            w = commands[r, 1]
+            ux = math.cos(rob.th)
+            uy = math.sin(rob.th)
+            s.npc[r] = 0
+            if t == 0:  # the command before t = 0 is standing still
+                add_piece(s.pcs, s.npc, r, lag, 0.0, 0.0, 0.0)
+                rest = dt - lag
+            else:
+                rest = dt
+            add_piece(s.pcs, s.npc, r, rest, v * ux, v * uy, w)
+            rob.x += v * ux * rest
+            rob.y += v * uy * rest
+            rob.th = wrap(rob.th + w * rest)
+            if c.contact == GEOMETRIC:
+                rob.x, rob.y = _contact(r, s.px[r], s.py[r], rob.x, rob.y, s.px, s.py, s.cand, s.ncand,
+                                        tr.wall, c.radius)  # fmt: skip
+            s.moved[r] = 1 if (rob.x != s.px[r] or rob.y != s.py[r]) else 0
+        touch_serial(rb, n, tr, c, s, dt)
+        for r in range(n):
+            out[t + 1, r, 0] = rb[r].x
+            out[t + 1, r, 1] = rb[r].y
+            out[t + 1, r, 2] = rb[r].th
+    for r in range(n):
+        if c.contact == GEOMETRIC:  # no body velocity: the last tick's displacement
+            speeds[r] = math.hypot(out[n_ticks, r, 0] - out[n_ticks - 1, r, 0],
+                                   out[n_ticks, r, 1] - out[n_ticks - 1, r, 1]) / dt  # fmt: skip
+        else:
+            speeds[r] = math.hypot(rb[r].vx, rb[r].vy)

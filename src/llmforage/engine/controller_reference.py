@@ -181,7 +181,7 @@ def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, 
 @njit(cache=True)
 def _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
     # Robot r's nest bookkeeping and, if it is quiet, its decision (True: deferred).  A function of its own
-    # for the parallel loop to call, not inlined: see engine.bodies._move_apart.
+    # for the parallel loop to call, not inlined: see engine.bodies._advance_apart.
     c = consts[0]
     nest_bookkeeping(rb[r], c, t, c.dt)
     tr = trials[b]

@@ -28,11 +28,9 @@ from __future__ import annotations
 import numpy as np
 
 from llmforage.engine import controller_continuous, controller_reference
-from llmforage.engine.bodies import tick_parallel, tick_serial
+from llmforage.engine.bodies import NEIGHBOUR_ROOM, make_scratch, tick_parallel, tick_serial, with_room
 from llmforage.engine.cpfa_logic import random_edge_target
 from llmforage.engine.jit import njit, prange
-from llmforage.engine.motion_reference import N_RAYS
-from llmforage.engine.neighbours import table_mask
 from llmforage.engine.nest import after_tick, before_tick, count_deposits
 from llmforage.engine.state import (
     CONTINUOUS,
@@ -43,9 +41,6 @@ from llmforage.engine.state import (
     TRIP_INITIAL,
     WAITING,
 )
-
-#: Neighbours kept per robot at first (engine.bodies); a denser crowd grows it.
-NEIGHBOUR_ROOM = 16
 
 
 @njit(cache=True)
@@ -71,6 +66,8 @@ def init_robots(robots, rng, trials, c):
             rob.first_exit_t = NEVER
             rob.first_edge_t = NEVER
             rob.sh = rob.th
+            for q in range(rob.c_with.shape[0]):
+                rob.c_with[q] = -1
             if c.controller == REFERENCE and tr.start_edge == 0:
                 rob.tx = 0.0
                 rob.ty = 0.0
@@ -111,22 +108,7 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
     dt = c.dt
     # scratch of the bodies' passes (engine.bodies): start-of-tick poses, the spatial hash, pass results
     n = max(tr.n_robots, 1)
-    mask = table_mask(n)
-    px = np.empty(n)
-    py = np.empty(n)
-    pth = np.empty(n)
-    cx = np.empty(n, np.int64)
-    cy = np.empty(n, np.int64)
-    start = np.empty(mask + 2, np.int64)
-    fill = np.empty(mask + 1, np.int64)
-    order = np.empty(n, np.int64)
-    spx = np.empty(n)
-    spy = np.empty(n)
-    cand = np.empty((n, NEIGHBOUR_ROOM + 1), np.int32)
-    ncand = np.empty(n, np.int32)
-    best = np.empty((n, N_RAYS))
-    moved = np.empty(n, np.uint8)
-    clash = np.empty(n, np.uint8)
+    scratch = make_scratch(n, NEIGHBOUR_ROOM, c)
     # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
     band = np.empty(n, np.int64)
     trigger0 = np.empty(n)
@@ -166,15 +148,13 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
         if c.controller == REFERENCE:
             while True:
                 if intra:
-                    need = tick_parallel(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx,
-                                         spy, mask, cand, ncand, best, moved, clash)  # fmt: skip
+                    need = tick_parallel(rb, trials, b, consts, scratch, t)
                 else:
-                    need = tick_serial(rb, trials, b, consts, px, py, pth, cx, cy, start, fill, order, spx,
-                                       spy, mask, cand, ncand, best, moved, clash)  # fmt: skip
+                    need = tick_serial(rb, trials, b, consts, scratch, t)
                 if need == 0:
                     break
                 # a denser crowd than the room was made for
-                cand = np.empty((n, need + NEIGHBOUR_ROOM + 1), np.int32)
+                scratch = with_room(scratch, need + NEIGHBOUR_ROOM)
         else:
             controller_continuous.move(rb, tr, c)
         after_tick(rb, tr, nest_band, b, band, trigger0, active0)

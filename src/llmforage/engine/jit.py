@@ -36,6 +36,7 @@ KERNEL_MODULES = (
     "counters.py",
     "physics.py",
     "neighbours.py",
+    "dynamics.py",
     "cpfa_logic.py",
     "motion_reference.py",
     "bodies.py",

@@ -213,22 +213,55 @@ def survey_instant(rob, tr, c):
 
 
 @njit(inline="always", cache=True)
-def _follow(rob, kind, rate, seconds):
-    # The body follows wheel command (kind, rate) for ``seconds``; credited to the robot's state.
-    if kind == WHEEL_TURN:
-        rob.th = wrap(rob.th + rate * seconds)
-        credit(rob, WHEEL_TURN, seconds, 0.0)
-    elif kind == WHEEL_FORWARD:
-        d = rate * seconds
-        rob.x += d * math.cos(rob.th)
-        rob.y += d * math.sin(rob.th)
-        credit(rob, WHEEL_FORWARD, seconds, d)
-    else:
-        credit(rob, WHEEL_ZERO, seconds, 0.0)
+def add_piece(pcs, npc, i, seconds, vx, vy, w):
+    """Append ``seconds`` of body velocity (vx, vy, w) to robot i's pieces of this tick (engine.dynamics
+    reads them as the velocity the wheels servo the body to); a piece with the same velocity as the last
+    one extends it, and a full buffer folds the new piece into its last one, time-weighted (the same
+    displacement)."""
+    k = npc[i]
+    if k > 0:
+        last = pcs[i, k - 1]
+        if last[1] == vx and last[2] == vy and last[3] == w:
+            last[0] += seconds
+            return
+        if k == pcs.shape[1]:
+            total = last[0] + seconds
+            last[1] = (last[1] * last[0] + vx * seconds) / total
+            last[2] = (last[2] * last[0] + vy * seconds) / total
+            last[3] = (last[3] * last[0] + w * seconds) / total
+            last[0] = total
+            return
+    row = pcs[i, k]
+    row[0] = seconds
+    row[1] = vx
+    row[2] = vy
+    row[3] = w
+    npc[i] = k + 1
 
 
 @njit(inline="always", cache=True)
-def _slice(rob, c, seconds):
+def _follow(rob, kind, rate, seconds, pcs, npc, i):
+    # The body follows wheel command (kind, rate) for ``seconds``, free of contacts; credited to the
+    # robot's state and kept as a piece of its commanded velocity.
+    if kind == WHEEL_TURN:
+        rob.th = wrap(rob.th + rate * seconds)
+        credit(rob, WHEEL_TURN, seconds, 0.0)
+        add_piece(pcs, npc, i, seconds, 0.0, 0.0, rate)
+    elif kind == WHEEL_FORWARD:
+        d = rate * seconds
+        ux = math.cos(rob.th)
+        uy = math.sin(rob.th)
+        rob.x += d * ux
+        rob.y += d * uy
+        credit(rob, WHEEL_FORWARD, seconds, d)
+        add_piece(pcs, npc, i, seconds, rate * ux, rate * uy, 0.0)
+    else:
+        credit(rob, WHEEL_ZERO, seconds, 0.0)
+        add_piece(pcs, npc, i, seconds, 0.0, 0.0, 0.0)
+
+
+@njit(inline="always", cache=True)
+def _slice(rob, c, seconds, pcs, npc, i):
     # One slice of the running phase.  The body follows the wheel command ``c.lag`` seconds late (one
     # physics sub-step in ARGoS's dynamics2d): after every change of command the previous one still acts
     # for ``lag``, so a pose read at the end of a segment lacks its last ``lag`` of motion.  This is what
@@ -250,16 +283,19 @@ def _slice(rob, c, seconds):
         rob.cmd_rate = rate
     if rob.lag_left > 0.0:
         late = min(rob.lag_left, seconds)
-        _follow(rob, rob.lag_kind, rob.lag_rate, late)
+        _follow(rob, rob.lag_kind, rob.lag_rate, late, pcs, npc, i)
         rob.lag_left -= late
         seconds -= late
     if seconds > 0.0:
-        _follow(rob, kind, rate, seconds)
+        _follow(rob, kind, rate, seconds, pcs, npc, i)
 
 
 @njit(cache=True)
-def integrate(rob, tr, c, dt):
-    """Run robot ``rob``'s movement layer through one engine tick [0, dt), exactly, event by event."""
+def integrate(rob, tr, c, dt, pcs, npc, i):
+    """Run robot ``rob`` (index i)'s movement layer through the next ``dt`` seconds, exactly, event by
+    event, as if nothing touched it; the body velocities it followed are robot i's pieces (``pcs[i]``, as
+    many as ``npc[i]``), from which engine.dynamics moves the bodies that touch."""
+    npc[i] = 0
     tau = 0.0
     for _guard in range(100_000):
         if rob.phase == PH_STOP and rob.phase_left <= EPS:
@@ -282,7 +318,7 @@ def integrate(rob, tr, c, dt):
             to_instant = (math.floor(rob.phase_el / c.q + EPS) + 1.0) * c.q - rob.phase_el
             if to_instant < w:
                 w = to_instant
-        _slice(rob, c, w)
+        _slice(rob, c, w, pcs, npc, i)
         rob.phase_left -= w
         rob.phase_el += w
         tau += w

@@ -79,6 +79,8 @@ def trial_profile(
         "frac_time_state": _per_state(t_state, robot_time),
         "frac_time_avoidance_active": _ratio(t_avoid.sum(), robot_time),
         "frac_time_avoidance_trigger_ticks": _ratio(rob["avoid_trigger_t"].sum(), robot_time),
+        # robot-time touching another robot (engine.dynamics; 0 with the geometric contact model)
+        "frac_time_in_contact": _ratio(rob["t_contact"].sum(), robot_time),
         "frac_time_wheels": {w: _ratio(t_wheel[:, k].sum(), robot_time) for k, w in enumerate(WHEELS)},
         "frac_time_wheels_by_state": {
             s: {w: _ratio(t_wheel[i, k], t_state[i]) for k, w in enumerate(WHEELS)}

@@ -57,19 +57,20 @@ for _event, _actions in ALLOWED.items():
 
 @dataclass(frozen=True)
 class TrialSeeds:
-    """The per-trial seed and its SeedSequence children (layout, robots, llm)."""
+    """The per-trial seed and its SeedSequence children (layout, robots, llm, start poses)."""
 
     seed: int
     layout: np.random.SeedSequence
     robots: np.random.SeedSequence
     llm: np.random.SeedSequence
+    start: np.random.SeedSequence
 
     @classmethod
     def from_seed(cls, seed: int | None) -> TrialSeeds:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (2**63))
-        layout, robots, llm = np.random.SeedSequence(int(seed)).spawn(3)
-        return cls(seed=int(seed), layout=layout, robots=robots, llm=llm)
+        layout, robots, llm, start = np.random.SeedSequence(int(seed)).spawn(4)
+        return cls(seed=int(seed), layout=layout, robots=robots, llm=llm, start=start)
 
     def robot_states(self, n: int) -> np.ndarray:
         # Children built from explicit spawn keys, not robots.spawn(), which advances a counter and would
@@ -108,7 +109,7 @@ def _check_batch(configs: list[SimConfig]) -> None:
         raise ValueError("Simulation needs at least one trial configuration")
     first = configs[0]
     for cfg in configs[1:]:
-        for name in ("robot", "controller", "decisions", "pheromones"):
+        for name in ("robot", "controller", "contact", "decisions", "pheromones"):
             if getattr(cfg, name) != getattr(first, name):
                 raise ValueError(f"all trials of a batch must share {name!r}")
         if cfg.trial.tick != first.trial.tick or cfg.trial.duration != first.trial.duration:
@@ -210,7 +211,12 @@ class Simulation:
             self.citems[b, :n] = np.argsort(cid, kind="stable")
             self.cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
             r = cfg.trial.robots
-            poses = start_poses(p, r, arena) if given_poses is None else _checked_poses(given_poses[b], r, b)
+            if given_poses is None:
+                poses = start_poses(p, r, arena)
+                jitter = cfg.trial.start_jitter
+                poses += np.random.default_rng(seeds.start).uniform(-jitter, jitter, poses.shape)
+            else:
+                poses = _checked_poses(given_poses[b], r, b)
             self.robots["x"][b, :r] = poses[:, 0]
             self.robots["y"][b, :r] = poses[:, 1]
             self.robots["th"][b, :r] = poses[:, 2]
@@ -519,6 +525,12 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
     dec = cfg.decisions
     c = np.zeros(1, dtype=S.CONSTS)
     reference = cfg.controller == "reference"
+    # engine.dynamics: a body is at most as fast as its wheels and the surface of a turning robot it
+    # touches; a servoed body lags its free path after a change of command by at most v^2 / 2a and a
+    # physics step: for both robots of a pair, twice over
+    v_reach = p.linear_speed + p.angular_speed * p.radius
+    accel = p.drive_force / p.mass
+    ramp_margin = 2.0 * (p.linear_speed**2 / accel + 2.0 * p.linear_speed * p.physics_step)
     values = {
         "controller": S.REFERENCE if reference else S.CONTINUOUS,
         "dt": dt,
@@ -534,6 +546,16 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
         "turn_s_per_rad": p.turn_seconds_per_rad,
         "lag": p.actuation_lag,
         "prox_range": p.proximity_range,
+        "prox_curve": S.PROX_FOOTBOT if p.proximity_curve == "footbot" else S.PROX_EXPONENTIAL,
+        "bump_r": p.gripper_bump,
+        "contact": S.DYNAMICS if cfg.contact == "dynamics" else S.GEOMETRIC,
+        "mass": p.mass,
+        "drive_force": p.drive_force,
+        "mu": p.contact_friction,
+        "h": p.physics_step,
+        "iters": p.solver_iterations,
+        "v_reach": v_reach,
+        "ramp_margin": ramp_margin,
         "motion": 0 if p.motion == "continuous" else 1,
         "safety": p.safety_distance,
         "tol": p.arrival_tolerance,

@@ -45,6 +45,13 @@ N_TRIPS = len(TripType)
 REFERENCE = int(Controller.REFERENCE)
 CONTINUOUS = int(Controller.CONTINUOUS)
 
+# How the reference controller's bodies touch (config.CONTACT_MODELS).
+DYNAMICS, GEOMETRIC = 0, 1
+# Reading curve of the proximity ring (config.RobotPreset.proximity_curve).
+PROX_FOOTBOT, PROX_EXPONENTIAL = 0, 1
+#: Contact slots per robot: a disc touches at most six equal discs.
+CONTACT_SLOTS = 6
+
 LOG_PICKUP = int(LogKind.PICKUP)
 LOG_DEPOSIT = int(LogKind.DEPOSIT)
 LOG_PHEROMONE = int(LogKind.PHEROMONE)
@@ -116,6 +123,18 @@ ROBOT = np.dtype(
         ("lag_kind", "i8"),  # the previous command, still acting for lag_left seconds (actuation lag)
         ("lag_rate", "f8"),
         ("lag_left", "f8"),
+        # body dynamics of the reference controller (engine.dynamics): velocity, the wheels' servo impulse
+        # of the last physics step, and the contacts this robot holds with higher-index robots (partner,
+        # accumulated normal and friction impulses, physics steps since they last touched)
+        ("vx", "f8"),
+        ("vy", "f8"),
+        ("sx", "f8"),
+        ("sy", "f8"),
+        ("pushed", "i8"),  # 1: the body does not move as its wheels say (it was pushed and is still sliding)
+        ("c_with", "i8", (CONTACT_SLOTS,)),
+        ("c_jn", "f8", (CONTACT_SLOTS,)),
+        ("c_jt", "f8", (CONTACT_SLOTS,)),
+        ("c_age", "i8", (CONTACT_SLOTS,)),
         # continuous controller (engine.controller_continuous)
         ("sh", "f8"),
         ("stuck", "i8"),
@@ -141,6 +160,7 @@ ROBOT = np.dtype(
         ("pickup_dist_sum", "f8"),
         ("give_ups", "i8"),
         ("avoid_episodes", "i8"),
+        ("t_contact", "f8"),  # seconds touching another robot (engine.dynamics)
         ("avoid_trigger_t", "f8"),
         ("boundary_events", "i8"),
         ("dwell_since", "f8"),
@@ -203,6 +223,17 @@ CONSTS = np.dtype(
         ("turn_s_per_rad", "f8"),  # how long the reference commands a turn per radian
         ("lag", "f8"),  # the body follows the wheel command this much later, s
         ("prox_range", "f8"),
+        ("prox_curve", "i8"),  # PROX_*
+        ("bump_r", "f8"),  # radius of the bump at the front edge of the body (0: none)
+        # contact dynamics (engine.dynamics)
+        ("contact", "i8"),  # DYNAMICS or GEOMETRIC
+        ("mass", "f8"),
+        ("drive_force", "f8"),
+        ("mu", "f8"),
+        ("h", "f8"),  # longest physics step, s
+        ("iters", "i8"),
+        ("v_reach", "f8"),  # no body moves faster than this, m/s
+        ("ramp_margin", "f8"),  # most a servoed body lags its free (kinematic) path, m
         # continuous controller
         ("motion", "i8"),  # 0 continuous drive, 1 turn-then-go
         ("safety", "f8"),

@@ -1,7 +1,7 @@
 """The team-size curve: deposits against the number of robots in a fixed arena, with what the crowd does
-to the nest (issue 11, item 4 and "Must show": 10 x 10 m, 256 powerlaw items, the CPFAExample parameters,
-6 to 120 foot-bots; cpfa-reference-mechanics.md for why a crowd jams: every robot first heads for the nest
-centre, and the nest is 0.25 m).
+to the nest (10 x 10 m, 256 powerlaw items, the CPFAExample parameters, 6 to 120 foot-bots;
+docs/reference-mechanics.md for why a crowd jams: every robot first heads for the nest centre, the nest is
+0.25 m, and robots push each other out of the way).
 
 ``team_size_curve`` runs every team size x trial as ONE engine batch (a batch may mix team sizes), the
 trials interleaved over the sizes so that the contiguous chunks numba's threads take hold about equal
@@ -20,11 +20,12 @@ from typing import Any
 from llmforage.config import SimConfig, footbot_example, merge
 from llmforage.engine.profile import aggregate, flatten, trial_profile
 from llmforage.engine.sim import Simulation
+from llmforage.engine.state import NEVER
 from llmforage.experiments.runner import draw_seed, trial_seeds
 from llmforage.policies.cpfa import CPFAPolicy
 from llmforage.world.layout import Arena, start_poses
 
-#: The team sizes of issue 11's curve.
+#: The team sizes of the default curve.
 DEFAULT_SIZES = (6, 12, 24, 36, 48, 60, 84, 120)
 DEFAULT_TRIALS = 10
 DEFAULT_DURATION = 1800.0
@@ -33,6 +34,7 @@ DEFAULT_DURATION = 1800.0
 PROFILE_KEYS = (
     "frac_time_avoidance_active",
     "frac_time_avoidance_trigger_ticks",
+    "frac_time_in_contact",
     "frac_time_state.DEPARTING",
     "frac_time_state.SEARCHING",
     "frac_time_state.RETURNING",
@@ -103,6 +105,8 @@ def team_size_curve(
         flat = flatten(profile)
         mean, sd = _mean_sd(deposits)
         per_robot_mean, per_robot_sd = _mean_sd([d / n for d in deposits])
+        # the start-up release: when each robot reached the nest centre and got its first edge target
+        released = [sorted(float(t) for t in sim.robots["first_edge_t"][b, :n] if t != NEVER) for b in rows]
         per_size.append(
             {
                 "robots": n,
@@ -112,6 +116,7 @@ def team_size_curve(
                 "deposits_sd": sd,
                 "deposits_per_robot_mean": per_robot_mean,
                 "deposits_per_robot_sd": per_robot_sd,
+                "first_edge_target_s": released,
                 "nest": profile["nest"],
                 "nest_series": profile["nest_series"],
                 "profile": {key: flat[key] for key in PROFILE_KEYS},
@@ -121,10 +126,11 @@ def team_size_curve(
     peak = max(range(len(sizes)), key=lambda k: means[k])
     cfg = configs[0]
     return {
-        "what": "team-size curve: deposits vs robots in a fixed arena (issue 11)",
+        "what": "team-size curve: deposits vs robots in a fixed arena",
         "setup": {
             "robot": cfg.robot,
             "controller": cfg.controller,
+            "contact": cfg.contact,
             "arena_m": cfg.arena.size,
             "resources": cfg.resources.count,
             "distribution": cfg.resources.distribution,
