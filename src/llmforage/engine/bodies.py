@@ -302,91 +302,78 @@ def _contact(i, x0, y0, x1, y1, px, py, cand, ncand, wall, radius):
 
 
 @njit(inline="always", cache=True)
-def _sense_one(rb, i, c, s):
+def _sense_one(rb, i, c, px, py, pth, cand, ncand, best):
     """Robot i's CollisionDetection() at a controller instant, the others at their poses of that instant
-    (``px, py, pth``): avoidance reacts to an obstacle within the cone."""
+    (px, py, pth): avoidance reacts to an obstacle within the cone."""
     rob = rb[i]
     if rob.state == WAITING:
         return
-    bearing = _bearing(i, s.px, s.py, s.pth, s.cand, s.ncand, s.best, c)
+    bearing = _bearing(i, px, py, pth, cand, ncand, best, c)
     if not np.isnan(bearing) and abs(bearing) <= AVOID_CONE + EPS:
         avoid(rob, c, bearing)
         rob.avoid_trigger_t += c.q
 
 
 @njit(inline="always", cache=True)
-def _advance_one(rb, i, tr, c, s, span):
+def _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved):
     """Robot i's movement layer through the next ``span`` seconds, free of contacts: its free path and
     its pieces for the span; with the geometric model, the move cut by contact."""
     rob = rb[i]
-    s.moved[i] = 0
+    moved[i] = 0
     if rob.state == WAITING:
         credit(rob, WHEEL_ZERO, span, 0.0)
-        s.npc[i] = 0
-        add_piece(s.pcs, s.npc, i, span, 0.0, 0.0, 0.0)  # a waiting robot's wheels hold it still
+        npc[i] = 0
+        add_piece(pcs, npc, i, span, 0.0, 0.0, 0.0)  # a waiting robot's wheels hold it still
         return
-    integrate(rob, tr, c, span, s.pcs, s.npc, i)
-    x0 = s.px[i]
-    y0 = s.py[i]
+    integrate(rob, tr, c, span, pcs, npc, i)
+    x0 = px[i]
+    y0 = py[i]
     if c.contact == GEOMETRIC and (rob.x != x0 or rob.y != y0):
-        rob.x, rob.y = _contact(i, x0, y0, rob.x, rob.y, s.px, s.py, s.cand, s.ncand, tr.wall, c.radius)
-    s.moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
-
-
-@njit(cache=True)
-def _advance_apart(rb, i, trials, b, consts, s, span):
-    """_advance_one compiled as a function of its own, for the parallel loop to call (not inlined):
-    numba's parfor pass removes as dead the writes into a record's array fields (``rob.t_state[s] +=
-    ...``) made in a loop body when its alias analysis, one pass over the body's blocks in their stored
-    order, meets the array before it has seen that the record is one of the robots.  Whether it does
-    depends on that order, so any edit of the inlined code may flip it; it cannot look inside a call."""
-    _advance_one(rb, i, trials[b], consts[0], s, span)
-
-
-@njit(cache=True)
-def _sense_apart(rb, i, consts, s):
-    # _sense_one as a function of its own for the parallel loop (see _advance_apart)
-    _sense_one(rb, i, consts[0], s)
+        rob.x, rob.y = _contact(i, x0, y0, rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
+    moved[i] = 1 if (rob.x != x0 or rob.y != y0) else 0
 
 
 @njit(inline="always", cache=True)
-def _clash(rb, i, c, s):
+def _clash(rb, i, c, px, py, cand, ncand, moved):
     """Geometric: robot i moved and ended overlapping a lower-index robot that also moved, closer than they
     started."""
-    if s.moved[i] == 0:
+    if moved[i] == 0:
         return 0
     two_r2 = 4.0 * c.radius * c.radius
     xi = rb[i].x
     yi = rb[i].y
-    for m in range(s.ncand[i]):
-        j = s.cand[i, m]
-        if j >= i or s.moved[j] == 0:
+    for m in range(ncand[i]):
+        j = cand[i, m]
+        if j >= i or moved[j] == 0:
             continue
         nd2 = (xi - rb[j].x) ** 2 + (yi - rb[j].y) ** 2
-        if nd2 < two_r2 and nd2 < (s.px[i] - s.px[j]) ** 2 + (s.py[i] - s.py[j]) ** 2:
+        if nd2 < two_r2 and nd2 < (px[i] - px[j]) ** 2 + (py[i] - py[j]) ** 2:
             return 1
     return 0
 
 
 @njit(inline="always", cache=True)
-def _screen(rb, i, c, s, span):
+def _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc):
     """Dynamics: 1 if robot i was pushed (its body is not moving as its wheels say) or its free path comes
-    within two radii (and the servo's ramp) of a higher-index robot's that could touch it in the span."""
+    within two radii (and the servo's ramp) of a higher-index robot's that could touch it in the span;
+    2 if neither but some higher-index robot could touch it; else 0."""
     if rb[i].pushed == 1:
         return 1
     reach = contact_reach(c, span)
     reach2 = reach * reach
     touch = 2.0 * c.radius + c.ramp_margin
     touch2 = touch * touch
-    for m in range(s.ncand[i]):
-        j = s.cand[i, m]
+    near = 0
+    for m in range(ncand[i]):
+        j = cand[i, m]
         if j <= i:
             continue
-        if (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
+        if (px[j] - px[i]) ** 2 + (py[j] - py[i]) ** 2 >= reach2:
             continue
-        if min_gap2(s.pcs, s.npc, i, j, s.px[i], s.py[i], s.px[j], s.py[j]) < touch2:
+        if min_gap2(pcs, npc, i, j, px[i], py[i], px[j], py[j]) < touch2:
             return 1
-    return 0
+        near = 2
+    return near
 
 
 @njit(inline="always", cache=True)
@@ -397,36 +384,47 @@ def _find(parent, i):
     return i
 
 
-@njit(cache=True)
-def _components(n, c, s, span):
+@njit(inline="always", cache=True)
+def _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local):
     """Label every robot with the lowest index of its component (``root``: pairs that could touch in the
     span link robots) and list the components to solve, those with a hot robot: the k-th, k < the count
     returned, is ``members[first[k]:first[k + 1]]`` (ascending); ``count[root]`` is k + 1 for its root and
-    0 for the root of a component left free.  Serial, O(pairs that could touch)."""
-    parent = s.parent
+    0 for the root of a component left free.  Serial, O(pairs that could touch); with no hot robot and
+    no pair that could touch (most spans of a small team), nothing to do."""
+    any_hot = False
+    any_near = False
+    for i in range(n):
+        any_hot |= hot[i] == 1
+        any_near |= hot[i] != 0
+    if not any_hot:
+        for i in range(n):
+            root[i] = i
+            count[i] = 0
+        return 0
     for i in range(n):
         parent[i] = i
     reach = contact_reach(c, span)
     reach2 = reach * reach
-    for i in range(n):
-        for m in range(s.ncand[i]):
-            j = s.cand[i, m]
-            if j <= i or (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
-                continue
-            a = _find(parent, i)
-            b = _find(parent, j)
-            if a != b:  # the lower index is the root
-                if a < b:
-                    parent[b] = a
-                else:
-                    parent[a] = b
-    root = s.root
-    count = s.count
+    if any_near:
+        for i in range(n):
+            if hot[i] == 0:
+                continue  # no higher-index robot within reach: its links come from the lower ones
+            for m in range(ncand[i]):
+                j = cand[i, m]
+                if j <= i or (px[j] - px[i]) ** 2 + (py[j] - py[i]) ** 2 >= reach2:
+                    continue
+                a = _find(parent, i)
+                b = _find(parent, j)
+                if a != b:  # the lower index is the root
+                    if a < b:
+                        parent[b] = a
+                    else:
+                        parent[a] = b
     for i in range(n):
         root[i] = _find(parent, i)
         count[i] = 0
     for i in range(n):
-        if s.hot[i] == 1:
+        if hot[i] == 1:
             count[root[i]] = 1
     ncomp = 0
     for i in range(n):  # count[r] becomes the component's number + 1 for a solved root r
@@ -435,7 +433,6 @@ def _components(n, c, s, span):
             count[i] = ncomp
         elif root[i] == i:
             count[i] = 0
-    first = s.first
     for k in range(ncomp + 1):
         first[k] = 0
     for i in range(n):
@@ -444,73 +441,67 @@ def _components(n, c, s, span):
             first[k] += 1
     for k in range(ncomp):
         first[k + 1] += first[k]
-    fill = s.local  # scratch here: the next free place of each component
+    fill = local  # scratch here: the next free place of each component
     for k in range(ncomp):
         fill[k] = first[k]
     for i in range(n):
         k = count[root[i]] - 1
         if k >= 0:
-            s.members[fill[k]] = i
+            members[fill[k]] = i
             fill[k] += 1
     return ncomp
 
 
 @njit(inline="always", cache=True)
-def _solve_component(rb, k, tr, c, s, span):
+def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, local):
     """Component k's pairs that could touch (in index order of their lower robot), then its physics."""
-    lo = s.first[k]
-    size = s.first[k + 1] - lo
-    members = s.members[lo : lo + size]
+    lo = first[k]
+    size = first[k + 1] - lo
+    group = members[lo : lo + size]
     for a in range(size):
-        s.local[members[a]] = a
+        local[group[a]] = a
     room = 0
     for a in range(size):
-        room += s.ncand[members[a]]
+        room += ncand[group[a]]
     pa = np.empty(room, np.int64)
     pb = np.empty(room, np.int64)
     npairs = 0
     reach = contact_reach(c, span)
     reach2 = reach * reach
     for a in range(size):
-        i = members[a]
-        for m in range(s.ncand[i]):
-            j = s.cand[i, m]
-            if j <= i or s.root[j] != s.root[i]:
+        i = group[a]
+        for m in range(ncand[i]):
+            j = cand[i, m]
+            if j <= i or root[j] != root[i]:
                 continue
-            if (s.px[j] - s.px[i]) ** 2 + (s.py[j] - s.py[i]) ** 2 >= reach2:
+            if (px[j] - px[i]) ** 2 + (py[j] - py[i]) ** 2 >= reach2:
                 continue
             pa[npairs] = a
-            pb[npairs] = s.local[j]
+            pb[npairs] = local[j]
             npairs += 1
-    solve(rb, members, size, pa, pb, npairs, s.px, s.py, s.pcs, s.npc, c, tr.wall, span)
-
-
-@njit(cache=True)
-def _solve_apart(rb, k, trials, b, consts, s, span):
-    # _solve_component as a function of its own for the parallel loop (see _advance_apart).
-    _solve_component(rb, k, trials[b], consts[0], s, span)
-
-
-@njit(cache=True)
-def _prepare(rb, n, c, s):
-    for i in range(n):
-        s.px[i] = rb[i].x
-        s.py[i] = rb[i].y
-        s.pth[i] = rb[i].th
-    if n > BRUTE_FORCE_MAX:
-        build(s.px, s.py, n, 1.0 / cell_size(c), s.cx, s.cy, s.start, s.fill, s.order, s.mask)
-        for m in range(n):  # start poses in bucket order, so a bucket's scan reads memory in sequence
-            s.spx[m] = s.px[s.order[m]]
-            s.spy[m] = s.py[s.order[m]]
+    solve(rb, group, size, pa, pb, npairs, px, py, pcs, npc, c, tr.wall, span)
 
 
 @njit(inline="always", cache=True)
-def _gather_one(i, n, c, s):
+def _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask):
+    for i in range(n):
+        px[i] = rb[i].x
+        py[i] = rb[i].y
+        pth[i] = rb[i].th
+    if n > BRUTE_FORCE_MAX:
+        build(px, py, n, 1.0 / cell_size(c), cx, cy, start, fill, order, mask)
+        for m in range(n):  # start poses in bucket order, so a bucket's scan reads memory in sequence
+            spx[m] = px[order[m]]
+            spy[m] = py[order[m]]
+
+
+@njit(inline="always", cache=True)
+def _gather_one(i, n, c, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand):
     h = cell_size(c)
     if n > BRUTE_FORCE_MAX:
-        _gather(i, s.px, s.py, s.cx, s.cy, s.start, s.order, s.spx, s.spy, s.mask, h * h, s.cand, s.ncand)
+        _gather(i, px, py, cx, cy, start, order, spx, spy, mask, h * h, cand, ncand)
     else:
-        _gather_all(i, n, s.px, s.py, h * h, s.cand, s.ncand)
+        _gather_all(i, n, px, py, h * h, cand, ncand)
 
 
 @njit(inline="always", cache=True)
@@ -522,16 +513,6 @@ def _most(ncand, n):
 
 
 @njit(inline="always", cache=True)
-def gather_serial(rb, n, c, s):
-    """Pass 0 and the gathering: start poses, neighbours; 0 or the room ``s.cand`` needs."""
-    _prepare(rb, n, c, s)
-    for i in range(n):
-        _gather_one(i, n, c, s)
-    most = _most(s.ncand, n)
-    return most if most > s.cand.shape[1] - 1 else 0
-
-
-@njit(inline="always", cache=True)
 def _spans(t, sense, end):
     """The span from t to the next controller instant or the tick's end, and whether it is the last."""
     upto = min(sense, end)
@@ -540,34 +521,46 @@ def _spans(t, sense, end):
 
 
 @njit(inline="always", cache=True)
-def _snapshot(rb, n, s):
-    # the poses the next span starts from and the ring reads
-    for i in range(n):
-        s.px[i] = rb[i].x
-        s.py[i] = rb[i].y
-        s.pth[i] = rb[i].th
+def _snapshot(rb, i, px, py, pth):
+    # robot i's pose, where the next span starts from and the ring reads
+    px[i] = rb[i].x
+    py[i] = rb[i].y
+    pth[i] = rb[i].th
 
 
 @njit(inline="always", cache=True)
-def touch_serial(rb, n, tr, c, s, span):
-    """The passes after a span's move: the robots' free paths (their poses and ``s.pcs``, from ``px,
-    py``) become where the bodies end the span."""
+def _settle(rb, i, px, py, clash):
+    # geometric: a marked robot does not translate this span
+    if clash[i] == 1:
+        rb[i].x = px[i]
+        rb[i].y = py[i]
+
+
+@njit(inline="always", cache=True)
+def _free(rb, i, wall, root, count, pcs, npc):
+    # a robot whose component is not solved takes its free path
+    if count[root[i]] == 0:
+        go_free(rb[i], pcs, npc, i, wall)
+
+
+@njit(inline="always", cache=True)
+def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
+                  first, members, local):  # fmt: skip
+    """After a span's move, one robot after another: the free paths (the robots' poses and pieces, from
+    px, py) become where the bodies end the span."""
     if c.contact == GEOMETRIC:
         for i in range(n):
-            s.clash[i] = _clash(rb, i, c, s)
+            clash[i] = _clash(rb, i, c, px, py, cand, ncand, moved)
         for i in range(n):
-            if s.clash[i] == 1:
-                rb[i].x = s.px[i]
-                rb[i].y = s.py[i]
+            _settle(rb, i, px, py, clash)
         return
     for i in range(n):
-        s.hot[i] = _screen(rb, i, c, s, span)
-    ncomp = _components(n, c, s, span)
+        hot[i] = _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc)
+    ncomp = _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local)
     for k in range(ncomp):
-        _solve_component(rb, k, tr, c, s, span)
+        _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, local)
     for i in range(n):
-        if s.count[s.root[i]] == 0:
-            go_free(rb[i], s.pcs, s.npc, i, tr.wall)
+        _free(rb, i, tr.wall, root, count, pcs, npc)
 
 
 @njit(cache=True)
@@ -575,110 +568,181 @@ def tick_serial(rb, trials, b, consts, s, t0):
     """Sense, move and touch every robot of trial b through the tick [t0, t0 + dt), one robot after
     another: the ring is read at every controller instant of the tick (the reference's 16 Hz), and the
     bodies move and touch from one instant to the next.  Returns 0, or (touching nothing) the neighbour
-    room ``s.cand`` needs when it is too small."""
+    room ``s.cand`` needs when it is too small.
+
+    The scratch's arrays are taken out of ``s`` once: numba counts a reference every time a loop reads
+    an array out of a tuple, which would cost more than the loops' own work."""
+    px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
     tr = trials[b]
     n = tr.n_robots
     c = consts[0]
-    need = gather_serial(rb, n, c, s)
-    if need > 0:
-        return need
+    _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
+    for i in range(n):
+        _gather_one(i, n, c, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
+    most = _most(ncand, n)
+    if most > cand.shape[1] - 1:
+        return most
     t = t0
     end = t0 + c.dt
     sense = first_sensing(t0, c)
     while True:
         if sense <= t + 1e-9:
             for i in range(n):
-                _sense_one(rb, i, c, s)
+                _sense_one(rb, i, c, px, py, pth, cand, ncand, best)
             sense += c.q
         span, last = _spans(t, sense, end)
         for i in range(n):
-            _advance_one(rb, i, tr, c, s, span)
-        touch_serial(rb, n, tr, c, s, span)
+            _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved)
+        _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root,
+                      count, first, members, local)  # fmt: skip
         if last:
             return 0
         t += span
-        _snapshot(rb, n, s)
+        for i in range(n):
+            _snapshot(rb, i, px, py, pth)
+
+
+#: Robots per call of a parallel pass: numba counts a reference to every array a call takes, which per
+#: robot would cost about what its work does (and more where two threads count the same array).
+CHUNK = 64
+
+
+@njit(inline="always", cache=True)
+def _chunk(k, n):
+    return k * CHUNK, min((k + 1) * CHUNK, n)
+
+
+# Each parallel loop below calls a function of its own on a chunk of robots (never inlined): numba's
+# parfor pass can drop, as dead, writes made in a loop body into arrays it reached through a record (see
+# _advance_chunk), and it cannot look inside a call.
 
 
 @njit(cache=True)
-def _gather_apart(i, n, consts, s):
-    # Each parallel loop below calls a function of its own (never inlined): numba's parfor pass can drop,
-    # as dead, writes made in a loop body into arrays it reached through a tuple or a record (see
-    # _advance_apart); it cannot look inside a call.
-    _gather_one(i, n, consts[0], s)
+def _gather_chunk(k, n, consts, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _gather_one(i, n, consts[0], px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
 
 
 @njit(cache=True)
-def _screen_apart(rb, i, consts, s, span):
-    s.hot[i] = _screen(rb, i, consts[0], s, span)
+def _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _sense_one(rb, i, consts[0], px, py, pth, cand, ncand, best)
 
 
 @njit(cache=True)
-def _clash_apart(rb, i, consts, s):
-    s.clash[i] = _clash(rb, i, consts[0], s)
+def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved):
+    """_advance_one over a chunk, compiled as a function of its own for the parallel loop to call (not
+    inlined): numba's parfor pass removes as dead the writes into a record's array fields
+    (``rob.t_state[s] += ...``) made in a loop body when its alias analysis, one pass over the body's
+    blocks in their stored order, meets the array before it has seen that the record is one of the
+    robots.  Whether it does depends on that order, so any edit of the inlined code may flip it; it cannot
+    look inside a call."""
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _advance_one(rb, i, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, moved)
 
 
 @njit(cache=True)
-def _settle_apart(rb, i, s):
-    if s.clash[i] == 1:
-        rb[i].x = s.px[i]
-        rb[i].y = s.py[i]
+def _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
 
 
 @njit(cache=True)
-def _free_apart(rb, i, trials, b, s):
-    if s.count[s.root[i]] == 0:
-        go_free(rb[i], s.pcs, s.npc, i, trials[b].wall)
+def _settle_chunk(rb, k, n, px, py, clash):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _settle(rb, i, px, py, clash)
 
 
 @njit(cache=True)
-def _snapshot_apart(rb, i, s):
-    s.px[i] = rb[i].x
-    s.py[i] = rb[i].y
-    s.pth[i] = rb[i].th
+def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        hot[i] = _screen(rb, i, consts[0], span, px, py, cand, ncand, pcs, npc)
+
+
+@njit(cache=True)
+def _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first, members, local):
+    return _components(n, consts[0], span, px, py, cand, ncand, hot, parent, root, count, first, members,
+                       local)  # fmt: skip
+
+
+@njit(cache=True)
+def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first, members, local):
+    _solve_component(rb, k, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, root, first, members,
+                     local)  # fmt: skip
+
+
+@njit(cache=True)
+def _free_chunk(rb, k, n, trials, b, root, count, pcs, npc):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _free(rb, i, trials[b].wall, root, count, pcs, npc)
+
+
+@njit(cache=True)
+def _snapshot_chunk(rb, k, n, px, py, pth):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        _snapshot(rb, i, px, py, pth)
+
+
+@njit(cache=True)
+def _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask):
+    _prepare(rb, n, consts[0], px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
 
 
 @njit(parallel=True, cache=True)
 def tick_parallel(rb, trials, b, consts, s, t0):
-    """As tick_serial, the robots of each pass (the components of the solve) spread over numba's threads
-    (the same result).  Records are taken from their arrays inside the loops: numba cannot pass a record
-    into a parallel loop."""
+    """As tick_serial, the robots of each pass (in chunks of CHUNK) and the components of the solve spread
+    over numba's threads (the same result).  Records are taken from their arrays inside the loops: numba
+    cannot pass a record into a parallel loop."""
+    px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
     n = trials[b].n_robots
-    _prepare(rb, n, consts[0], s)
-    for i in prange(n):
-        _gather_apart(i, n, consts, s)
-    most = _most(s.ncand, n)
-    if most > s.cand.shape[1] - 1:
+    chunks = (n + CHUNK - 1) // CHUNK
+    _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
+    for k in prange(chunks):
+        _gather_chunk(k, n, consts, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
+    most = _most(ncand, n)
+    if most > cand.shape[1] - 1:
         return most
     t = t0
     end = t0 + consts[0].dt
     sense = first_sensing(t0, consts[0])
     while True:
         if sense <= t + 1e-9:
-            for i in prange(n):
-                _sense_apart(rb, i, consts, s)
+            for k in prange(chunks):
+                _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best)
             sense += consts[0].q
         span, last = _spans(t, sense, end)
-        for i in prange(n):
-            _advance_apart(rb, i, trials, b, consts, s, span)
+        for k in prange(chunks):
+            _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved)
         if consts[0].contact == GEOMETRIC:
-            for i in prange(n):
-                _clash_apart(rb, i, consts, s)
-            for i in prange(n):
-                _settle_apart(rb, i, s)
+            for k in prange(chunks):
+                _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash)
+            for k in prange(chunks):
+                _settle_chunk(rb, k, n, px, py, clash)
         else:
-            for i in prange(n):
-                _screen_apart(rb, i, consts, s, span)
-            ncomp = _components(n, consts[0], s, span)
+            for k in prange(chunks):
+                _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot)
+            ncomp = _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first,
+                                      members, local)  # fmt: skip
             for k in prange(ncomp):
-                _solve_apart(rb, k, trials, b, consts, s, span)
-            for i in prange(n):
-                _free_apart(rb, i, trials, b, s)
+                _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first,
+                             members, local)  # fmt: skip
+            for k in prange(chunks):
+                _free_chunk(rb, k, n, trials, b, root, count, pcs, npc)
         if last:
             return 0
         t += span
-        for i in prange(n):
-            _snapshot_apart(rb, i, s)
+        for k in prange(chunks):
+            _snapshot_chunk(rb, k, n, px, py, pth)
 
 
 @njit(cache=True)
@@ -690,6 +754,8 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
     c = consts[0]
     n = tr.n_robots
     s = make_scratch(n, NEIGHBOUR_ROOM, c)
+    px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
+    cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
     dt = c.dt
     lag = min(c.lag, dt)
     for r in range(n):
@@ -697,32 +763,32 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
         out[0, r, 1] = rb[r].y
         out[0, r, 2] = rb[r].th
     for t in range(n_ticks):
-        while True:
-            need = gather_serial(rb, n, c, s)
-            if need == 0:
-                break
-            s = make_scratch(n, need + NEIGHBOUR_ROOM, c)
+        _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
+        for i in range(n):
+            _gather_one(i, n, c, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
+        if _most(ncand, n) > cand.shape[1] - 1:
+            raise ValueError("drive_wheels: more neighbours than its room")
         for r in range(n):
             rob = rb[r]
             v = commands[r, 0]
             w = commands[r, 1]
             ux = math.cos(rob.th)
             uy = math.sin(rob.th)
-            s.npc[r] = 0
+            npc[r] = 0
             if t == 0:  # the command before t = 0 is standing still
-                add_piece(s.pcs, s.npc, r, lag, 0.0, 0.0, 0.0)
+                add_piece(pcs, npc, r, lag, 0.0, 0.0, 0.0)
                 rest = dt - lag
             else:
                 rest = dt
-            add_piece(s.pcs, s.npc, r, rest, v * ux, v * uy, w)
+            add_piece(pcs, npc, r, rest, v * ux, v * uy, w)
             rob.x += v * ux * rest
             rob.y += v * uy * rest
             rob.th = wrap(rob.th + w * rest)
             if c.contact == GEOMETRIC:
-                rob.x, rob.y = _contact(r, s.px[r], s.py[r], rob.x, rob.y, s.px, s.py, s.cand, s.ncand,
-                                        tr.wall, c.radius)  # fmt: skip
-            s.moved[r] = 1 if (rob.x != s.px[r] or rob.y != s.py[r]) else 0
-        touch_serial(rb, n, tr, c, s, dt)
+                rob.x, rob.y = _contact(r, px[r], py[r], rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
+            moved[r] = 1 if (rob.x != px[r] or rob.y != py[r]) else 0
+        _touch_serial(rb, n, tr, c, dt, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
+                      first, members, local)  # fmt: skip
         for r in range(n):
             out[t + 1, r, 0] = rb[r].x
             out[t + 1, r, 1] = rb[r].y
