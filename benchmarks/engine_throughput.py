@@ -2,7 +2,8 @@
 
 Cases: one trial of 6 robots, and a batch of 100 trials x 6 robots, 1200 s each, on the paper's training
 arena (8 x 8 m, 128 powerlaw), CPFA cascade policy, tick 0.1 s unless --tick; both controllers (the
-reference controller, the default, and the idealised continuous one) from one run.  Compilation is
+reference controller, the default, and the idealised continuous one) from one run, and the reference
+controller with the geometric contact model (``reference_geometric``).  Compilation is
 excluded (a warm-up run first); layout construction is reported separately.  Prints one JSON object.
 
     .venv/bin/python benchmarks/engine_throughput.py [--tick 0.1] [--repeat 3]
@@ -22,8 +23,16 @@ from llmforage.engine.sim import Simulation
 from llmforage.policies.cpfa import CPFAPolicy
 
 
-def case(trials: int, robots: int, duration: float, tick: float, repeat: int, controller: str) -> dict:
-    base = merge(paper_cell(robots, 8.0, "powerlaw"), controller=controller)
+def case(
+    trials: int,
+    robots: int,
+    duration: float,
+    tick: float,
+    repeat: int,
+    controller: str,
+    contact: str = "dynamics",
+) -> dict:
+    base = merge(paper_cell(robots, 8.0, "powerlaw"), controller=controller, contact=contact)
     cfg = base.model_copy(update={"trial": TrialConfig(robots=robots, duration=duration, tick=tick)})
     best = None
     build = None
@@ -40,6 +49,7 @@ def case(trials: int, robots: int, duration: float, tick: float, repeat: int, co
     robot_seconds = trials * robots * duration
     return {
         "controller": controller,
+        "contact": contact,
         "trials": trials,
         "robots": robots,
         "duration_s": duration,
@@ -72,6 +82,11 @@ def main() -> None:
             "single_trial": case(1, 6, 1200.0, args.tick, args.repeat, controller),
             "batch_100": case(100, 6, 1200.0, args.tick, args.repeat, controller),
         }
+    # the reference controller's bodies with the geometric contact model (nobody is pushed), for comparison
+    report["reference_geometric"] = {
+        "single_trial": case(1, 6, 1200.0, args.tick, args.repeat, "reference", "geometric"),
+        "batch_100": case(100, 6, 1200.0, args.tick, args.repeat, "reference", "geometric"),
+    }
     print(json.dumps(report, indent=2))
 
 

@@ -7,7 +7,9 @@ order, on any number of threads, with the same result:
 
 0. **gather**: the robots within ``cell_size`` of each robot's start pose (every query below reaches no
    further), from the 3 x 3 cells of the spatial hash (engine.neighbours) or, in a small trial, from all
-   robots, in a fixed order;
+   robots, in a fixed order; a robot that gathers nobody and whose body moves as its wheels say is
+   **alone**: it reads nothing at any instant of the tick and touches nobody, so its movement layer runs
+   the whole tick at once and every pass below skips it (most robots of a small team, most ticks);
 1. **move**: the proximity ring of 24 rays from the body edge, ``prox_range`` long, reads the other robots
    (their bodies and the bump at their front) at their start-of-tick poses (CollisionDetection(), every
    robot, every state); avoidance reacts; the movement layer runs the tick as if nothing touched the
@@ -72,13 +74,15 @@ NEIGHBOUR_ROOM = 16
 Scratch = namedtuple(
     "Scratch",
     "px py pth cx cy start fill order spx spy mask cand ncand best moved clash pcs npc hot parent root "
-    "count first members local",
+    "count first members local alone",
 )
 
 
-#: Pieces a robot's span can need (a span ends at the next controller instant): its command, the previous
-#: one still acting for the lag, with room to spare.
-PIECES_ROOM = 8
+@njit(inline="always", cache=True)
+def pieces_room(c):
+    """Pieces a robot's tick can need: a command change at most twice per controller period (a phase end
+    and the lag's end), with room to spare."""
+    return 2 * int(math.ceil(c.dt / c.q)) + 8
 
 
 @njit(cache=True)
@@ -92,9 +96,9 @@ def make_scratch(n, room, c):
         np.empty(n, np.int64), np.empty(n), np.empty(n), mask,
         np.empty((n, room + 1), np.int32), np.empty(n, np.int32), np.empty((n, N_RAYS)),
         np.empty(n, np.uint8), np.empty(n, np.uint8),
-        np.empty((n, PIECES_ROOM, 4)), np.zeros(n, np.int64), np.empty(n, np.uint8),
+        np.empty((n, pieces_room(c), 4)), np.zeros(n, np.int64), np.empty(n, np.uint8),
         np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n + 1, np.int64), np.empty(n + 1, np.int64),
-        np.empty(n, np.int64), np.empty(n, np.int64),
+        np.empty(n, np.int64), np.empty(n, np.int64), np.zeros(n, np.uint8),
     )  # fmt: skip
 
 
@@ -105,7 +109,7 @@ def with_room(s, room):
     return Scratch(
         s.px, s.py, s.pth, s.cx, s.cy, s.start, s.fill, s.order, s.spx, s.spy, s.mask,
         np.empty((n, room + 1), np.int32), s.ncand, s.best, s.moved, s.clash, s.pcs, s.npc, s.hot,
-        s.parent, s.root, s.count, s.first, s.members, s.local,
+        s.parent, s.root, s.count, s.first, s.members, s.local, s.alone,
     )  # fmt: skip
 
 
@@ -544,23 +548,47 @@ def _free(rb, i, wall, root, count, pcs, npc):
 
 
 @njit(inline="always", cache=True)
+def _alone(rb, i, ncand, alone, hot):
+    """Robot i has nobody within reach of any query this tick and its body moves as its wheels say: its
+    tick is its own, taken in one go (_whole_tick), and every pass of the spans skips it."""
+    a = 1 if ncand[i] == 0 and rb[i].pushed == 0 else 0
+    alone[i] = a
+    hot[i] = 0
+    return a
+
+
+@njit(inline="always", cache=True)
+def _whole_tick(rb, i, tr, c, px, py, cand, ncand, pcs, npc, moved):
+    """A robot alone this tick: no ring reading at any instant (nothing within range), no contact, so its
+    movement layer runs the whole tick at once (event by event, as the spans would) and the body follows
+    it."""
+    _advance_one(rb, i, tr, c, c.dt, px, py, cand, ncand, pcs, npc, moved)
+    if c.contact != GEOMETRIC:
+        go_free(rb[i], pcs, npc, i, tr.wall)
+
+
+@njit(inline="always", cache=True)
 def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                  first, members, local):  # fmt: skip
+                  first, members, local, alone):  # fmt: skip
     """After a span's move, one robot after another: the free paths (the robots' poses and pieces, from
-    px, py) become where the bodies end the span."""
+    px, py) become where the bodies end the span; robots alone this tick are done already."""
     if c.contact == GEOMETRIC:
         for i in range(n):
-            clash[i] = _clash(rb, i, c, px, py, cand, ncand, moved)
+            if alone[i] == 0:
+                clash[i] = _clash(rb, i, c, px, py, cand, ncand, moved)
         for i in range(n):
-            _settle(rb, i, px, py, clash)
+            if alone[i] == 0:
+                _settle(rb, i, px, py, clash)
         return
     for i in range(n):
-        hot[i] = _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc)
+        if alone[i] == 0:
+            hot[i] = _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc)
     ncomp = _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local)
     for k in range(ncomp):
         _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, local)
     for i in range(n):
-        _free(rb, i, tr.wall, root, count, pcs, npc)
+        if alone[i] == 0:
+            _free(rb, i, tr.wall, root, count, pcs, npc)
 
 
 @njit(cache=True)
@@ -573,34 +601,45 @@ def tick_serial(rb, trials, b, consts, s, t0):
     The scratch's arrays are taken out of ``s`` once: numba counts a reference every time a loop reads
     an array out of a tuple, which would cost more than the loops' own work."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local, alone = s[11:]
     tr = trials[b]
-    n = tr.n_robots
     c = consts[0]
+    n = tr.n_robots
     _prepare(rb, n, c, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
     for i in range(n):
         _gather_one(i, n, c, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
     most = _most(ncand, n)
     if most > cand.shape[1] - 1:
         return most
+    together = 0
+    for i in range(n):
+        if _alone(rb, i, ncand, alone, hot) == 1:
+            _whole_tick(rb, i, tr, c, px, py, cand, ncand, pcs, npc, moved)
+        else:
+            together += 1
+    if together == 0:
+        return 0
     t = t0
     end = t0 + c.dt
     sense = first_sensing(t0, c)
     while True:
         if sense <= t + 1e-9:
             for i in range(n):
-                _sense_one(rb, i, c, px, py, pth, cand, ncand, best)
+                if alone[i] == 0:
+                    _sense_one(rb, i, c, px, py, pth, cand, ncand, best)
             sense += c.q
         span, last = _spans(t, sense, end)
         for i in range(n):
-            _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved)
+            if alone[i] == 0:
+                _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved)
         _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root,
-                      count, first, members, local)  # fmt: skip
+                      count, first, members, local, alone)  # fmt: skip
         if last:
             return 0
         t += span
         for i in range(n):
-            _snapshot(rb, i, px, py, pth)
+            if alone[i] == 0:
+                _snapshot(rb, i, px, py, pth)
 
 
 #: Robots per call of a parallel pass: numba counts a reference to every array a call takes, which per
@@ -626,14 +665,15 @@ def _gather_chunk(k, n, consts, px, py, cx, cy, start, order, spx, spy, mask, ca
 
 
 @njit(cache=True)
-def _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best):
+def _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        _sense_one(rb, i, consts[0], px, py, pth, cand, ncand, best)
+        if alone[i] == 0:
+            _sense_one(rb, i, consts[0], px, py, pth, cand, ncand, best)
 
 
 @njit(cache=True)
-def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved):
+def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved, alone):
     """_advance_one over a chunk, compiled as a function of its own for the parallel loop to call (not
     inlined): numba's parfor pass removes as dead the writes into a record's array fields
     (``rob.t_state[s] += ...``) made in a loop body when its alias analysis, one pass over the body's
@@ -642,28 +682,44 @@ def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, 
     look inside a call."""
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        _advance_one(rb, i, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, moved)
+        if alone[i] == 0:
+            _advance_one(rb, i, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, moved)
 
 
 @njit(cache=True)
-def _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash):
+def _alone_chunk(rb, k, n, trials, b, consts, px, py, cand, ncand, pcs, npc, moved, alone, hot):
     lo, hi = _chunk(k, n)
+    together = 0
     for i in range(lo, hi):
-        clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
+        if _alone(rb, i, ncand, alone, hot) == 1:
+            _whole_tick(rb, i, trials[b], consts[0], px, py, cand, ncand, pcs, npc, moved)
+        else:
+            together += 1
+    return together
 
 
 @njit(cache=True)
-def _settle_chunk(rb, k, n, px, py, clash):
+def _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        _settle(rb, i, px, py, clash)
+        if alone[i] == 0:
+            clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
 
 
 @njit(cache=True)
-def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot):
+def _settle_chunk(rb, k, n, px, py, clash, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        hot[i] = _screen(rb, i, consts[0], span, px, py, cand, ncand, pcs, npc)
+        if alone[i] == 0:
+            _settle(rb, i, px, py, clash)
+
+
+@njit(cache=True)
+def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, alone):
+    lo, hi = _chunk(k, n)
+    for i in range(lo, hi):
+        if alone[i] == 0:
+            hot[i] = _screen(rb, i, consts[0], span, px, py, cand, ncand, pcs, npc)
 
 
 @njit(cache=True)
@@ -679,17 +735,19 @@ def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, 
 
 
 @njit(cache=True)
-def _free_chunk(rb, k, n, trials, b, root, count, pcs, npc):
+def _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        _free(rb, i, trials[b].wall, root, count, pcs, npc)
+        if alone[i] == 0:
+            _free(rb, i, trials[b].wall, root, count, pcs, npc)
 
 
 @njit(cache=True)
-def _snapshot_chunk(rb, k, n, px, py, pth):
+def _snapshot_chunk(rb, k, n, px, py, pth, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
-        _snapshot(rb, i, px, py, pth)
+        if alone[i] == 0:
+            _snapshot(rb, i, px, py, pth)
 
 
 @njit(cache=True)
@@ -703,7 +761,7 @@ def tick_parallel(rb, trials, b, consts, s, t0):
     over numba's threads (the same result).  Records are taken from their arrays inside the loops: numba
     cannot pass a record into a parallel loop."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local, alone = s[11:]
     n = trials[b].n_robots
     chunks = (n + CHUNK - 1) // CHUNK
     _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
@@ -712,37 +770,44 @@ def tick_parallel(rb, trials, b, consts, s, t0):
     most = _most(ncand, n)
     if most > cand.shape[1] - 1:
         return most
+    together = 0
+    for k in prange(chunks):
+        together += _alone_chunk(
+            rb, k, n, trials, b, consts, px, py, cand, ncand, pcs, npc, moved, alone, hot
+        )
+    if together == 0:
+        return 0
     t = t0
     end = t0 + consts[0].dt
     sense = first_sensing(t0, consts[0])
     while True:
         if sense <= t + 1e-9:
             for k in prange(chunks):
-                _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best)
+                _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best, alone)
             sense += consts[0].q
         span, last = _spans(t, sense, end)
         for k in prange(chunks):
-            _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved)
+            _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved, alone)
         if consts[0].contact == GEOMETRIC:
             for k in prange(chunks):
-                _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash)
+                _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash, alone)
             for k in prange(chunks):
-                _settle_chunk(rb, k, n, px, py, clash)
+                _settle_chunk(rb, k, n, px, py, clash, alone)
         else:
             for k in prange(chunks):
-                _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot)
+                _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, alone)
             ncomp = _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first,
                                       members, local)  # fmt: skip
             for k in prange(ncomp):
                 _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first,
                              members, local)  # fmt: skip
             for k in prange(chunks):
-                _free_chunk(rb, k, n, trials, b, root, count, pcs, npc)
+                _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone)
         if last:
             return 0
         t += span
         for k in prange(chunks):
-            _snapshot_chunk(rb, k, n, px, py, pth)
+            _snapshot_chunk(rb, k, n, px, py, pth, alone)
 
 
 @njit(cache=True)
@@ -755,7 +820,8 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
     n = tr.n_robots
     s = make_scratch(n, NEIGHBOUR_ROOM, c)
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:]
+    cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    alone = s.alone  # all 0: every robot goes through the tick's spans
     dt = c.dt
     lag = min(c.lag, dt)
     for r in range(n):
@@ -788,7 +854,7 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
                 rob.x, rob.y = _contact(r, px[r], py[r], rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
             moved[r] = 1 if (rob.x != px[r] or rob.y != py[r]) else 0
         _touch_serial(rb, n, tr, c, dt, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                      first, members, local)  # fmt: skip
+                      first, members, local, alone)  # fmt: skip
         for r in range(n):
             out[t + 1, r, 0] = rb[r].x
             out[t + 1, r, 1] = rb[r].y
