@@ -68,8 +68,16 @@ def test_a_killed_llm_sweep_resumes_without_asking_twice(tmp_path, monkeypatch):
         env = {**os.environ, "OPENAI_API_KEY": "test-key"}
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
         proc = subprocess.Popen(cmd, start_new_session=True, env=env, **quiet)
+        journal = tmp_path / "s.sqlite.journal"
+
+        def journaled() -> int:
+            return sum(len(p.read_text().splitlines()) for p in journal.glob("*.jsonl"))
+
+        # killed once it has asked 15 questions and journaled 10 answers (several are in flight at once)
         deadline = time.time() + 60
-        while len(server.requests) < 15 and time.time() < deadline and proc.poll() is None:
+        while (len(server.requests) < 15 or journaled() < 10) and time.time() < deadline:
+            if proc.poll() is not None:
+                break
             time.sleep(0.05)
         assert proc.poll() is None, "the sweep ended before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)
@@ -78,8 +86,7 @@ def test_a_killed_llm_sweep_resumes_without_asking_twice(tmp_path, monkeypatch):
         assert asked_before >= 15
         with ResultsStore.open_existing(store) as s:
             assert s.trial_rows() == []  # the task was in flight: nothing of it was committed ...
-        journal = tmp_path / "s.sqlite.journal"
-        stored = sum(len(p.read_text().splitlines()) for p in journal.glob("*.jsonl"))
+        stored = journaled()
         assert stored >= 10  # ... but the answers it had got were journaled
         in_flight = asked_before - stored  # asked, but killed before the answer arrived
         before = _asked(server)
