@@ -1,4 +1,4 @@
-"""Mechanism by mechanism, the reference controller against CPFA-ARGoS (cpfa-reference-mechanics.md).
+"""Mechanism by mechanism, the reference controller against CPFA-ARGoS (docs/reference-mechanics.md).
 
 Each test sets up a small scenario (explicit items and start poses, robots put in a given CPFA state) on
 the foot-bot preset and checks one mechanism of the reference: segment arithmetic, a new target not

@@ -65,7 +65,7 @@ PARAM_BOUNDS: dict[str, tuple[float, float]] = {
 class RobotPreset(Frozen):
     """A robot body and how it moves (spec/cpfa.md "Arena, robots, motion").
 
-    The reference controller (cpfa-reference-mechanics.md) uses the speeds, sizes, step, controller period,
+    The reference controller (docs/reference-mechanics.md) uses the speeds, sizes, step, controller period,
     turn command rate and proximity range; the ``continuous`` controller uses the speeds, sizes and its own
     motion law, safety distance, tolerance and gain.
     """

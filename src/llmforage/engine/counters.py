@@ -3,7 +3,7 @@
 Both controllers credit every slice of simulated time, exactly (sub-tick for the reference controller's
 segments), to the robot's state and wheel command, so the profile (engine.profile) is computed from these
 counters and the event log, never from sub-sampled frames.  Definitions follow
-cpfa-reference-mechanics.md, "Measured behaviour".
+docs/reference-mechanics.md, "Measured behaviour".
 """
 
 from __future__ import annotations

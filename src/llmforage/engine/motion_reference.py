@@ -1,4 +1,4 @@
-"""The reference controller's movement layer, in seconds (cpfa-reference-mechanics.md "Motion", "Collision
+"""The reference controller's movement layer, in seconds (docs/reference-mechanics.md "Motion", "Collision
 avoidance", "Forage range"; CPFA-ARGoS source/Base/BaseController.cpp).
 
 A robot moves by a stack of open-loop, timed segments.  At a STOP instant with nothing stacked it plans ONE

@@ -6,7 +6,7 @@ time, so decay costs nothing per tick:
 - ``pher_clock = 0`` (continuous): w(t) = exp(-lambda_d (t - t_laid)).
 - ``pher_clock = 1`` (CPFA-ARGoS): a pheromone is stamped with the whole second it was laid in and keeps
   weight 1 until the loop functions' next 0.5 s update; after that w = exp(-lambda_d (t_u - stamp)) at the
-  latest update t_u (cpfa-reference-mechanics.md, "Cadence").
+  latest update t_u (docs/reference-mechanics.md, "Cadence").
 
 A pheromone is gone at w <= threshold (lifetime about ln(1000) / lambda_d).  When the list is full the
 oldest one, which is also the weakest, is replaced.

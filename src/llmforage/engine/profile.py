@@ -1,4 +1,4 @@
-"""The behaviour profile: where the robots' time goes (cpfa-reference-mechanics.md, "Measured behaviour").
+"""The behaviour profile: where the robots' time goes (docs/reference-mechanics.md, "Measured behaviour").
 
 Computed from the engine's per-robot counters (engine.counters: every slice of simulated time credited to
 the state and wheel command that governed it, path length per state, trips, avoidance episodes) and from

@@ -255,7 +255,7 @@ GRID_ASPECT = 4
 
 def grid_shape(robots: int) -> tuple[int, int]:
     """(along x, along y) of the start grid: a is the largest divisor of N not above sqrt(N), so the grid
-    is full (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, cpfa-reference-mechanics.md).
+    is full (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, docs/reference-mechanics.md).
 
     CHOICE (issue 11): where that grid is a strip (b > 4 a: a prime N, or 2 x 499 for 998), it would
     reach far from the nest, past the walls of any arena for a big prime team, so the grid is near-square
