@@ -1,41 +1,45 @@
 """One tick of the reference controller's bodies for a whole trial: sense, move, touch
 (docs/reference-mechanics.md "Collision avoidance", "Contacts between robots").
 
-Passes over the robots, every robot's work in a pass reading the others only through the poses at the
-start of the tick (``px, py, pth``) or through the previous pass, so a pass may run its robots in any
-order, on any number of threads, with the same result:
+The tick is cut into spans at the controller instants (the reference's 16 Hz, whatever the engine's
+tick) and at its end.  Passes over the robots, every robot's work in a pass reading the others only
+through their poses at the start of the span (``px, py, pth``) or through the previous pass, so a pass may
+run its robots in any order, on any number of threads, with the same result:
 
-0. **gather**: the robots within ``cell_size`` of each robot's start pose (every query below reaches no
-   further), from the 3 x 3 cells of the spatial hash (engine.neighbours) or, in a small trial, from all
-   robots, in a fixed order; a robot that gathers nobody and whose body moves as its wheels say is
-   **alone**: it reads nothing at any instant of the tick and touches nobody, so its movement layer runs
-   the whole tick at once and every pass below skips it (most robots of a small team, most ticks);
-1. **move**: the proximity ring of 24 rays from the body edge, ``prox_range`` long, reads the other robots
-   (their bodies and the bump at their front) at their start-of-tick poses (CollisionDetection(), every
-   robot, every state); avoidance reacts; the movement layer runs the tick as if nothing touched the
-   robot (engine.motion_reference), which gives its free path and the velocities its wheels command.
+0. **gather** (once per tick): the robots within ``cell_size`` of each robot's start-of-tick pose (every
+   query of the tick reaches no further), from the 3 x 3 cells of the spatial hash (engine.neighbours) or,
+   in a small trial, from all robots, in a fixed order; a robot that gathers nobody and whose body moves as
+   its wheels say is **alone**: it reads nothing at any instant of the tick and touches nobody, so its
+   movement layer runs the whole tick at once and every pass below skips it;
+1. **move** (every span): at a controller instant the proximity ring of 24 rays from the body edge,
+   ``prox_range`` long, reads the other robots (their bodies and the bump at their front) at their poses
+   of that instant (CollisionDetection(), every robot, every state) and avoidance reacts; the movement
+   layer runs the span as if nothing touched the robot (engine.motion_reference), which gives its free
+   path and the velocities its wheels command.
 
 Then, with ``contact = "dynamics"`` (engine.dynamics):
 
-2. **screen**: a pair that starts closer than ``contact_reach`` could touch within the tick; it does touch
+2. **screen**: a pair that starts closer than ``contact_reach`` could touch within the span; it does touch
    if their free paths come within two radii (plus ``ramp_margin``), or may if one of them is still moving
    otherwise than its wheels say (it was pushed);
 3. **components** (serial, O(pairs)): the robots linked by pairs that could touch, labelled by their lowest
    index; a component with a pair that touches, or a robot that was pushed, is solved;
-4. **solve**: every such component through the tick's physics steps, one component per thread, its
+4. **solve**: every such component through the span's physics steps, one component per thread, its
    robots in index order;
 5. **free**: every other robot takes its free path (its wheels' velocity, no contacts).
 
 With ``contact = "geometric"`` (the idealised model, kept for comparison): the move is cut by contact with
-the other robots at their start-of-tick poses: its component towards a robot within two radii is removed
-(it slides along), and if it still ends closer to one than it started, it does not translate; then
+the other robots at their poses at the start of the span: its component towards a robot within two radii
+is removed (it slides along), and if it still ends closer to one than it started, it does not translate;
+then
 
 2. **clash**: two robots that both moved may have ended overlapping and closer than they started; the one
    with the higher index is marked, as if the lower one had moved first (index priority breaks the
    symmetric stand-offs of a symmetric start grid);
-3. **settle**: a marked robot does not translate this tick.  Nobody is ever pushed.
+3. **settle**: a marked robot does not translate this span.  Nobody is ever pushed.
 
-A tick costs O(R) at any density: each robot looks at its gathered neighbours only.
+A tick costs O(R) at any density: each robot looks at its gathered neighbours only.  A jammed crowd is one
+component, though, solved by one thread.
 """
 
 from __future__ import annotations
