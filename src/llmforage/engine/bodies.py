@@ -51,8 +51,8 @@ import numpy as np
 from numba.cpython.unsafe.numbers import trailing_zeros
 
 from llmforage.engine.counters import credit
-from llmforage.engine.dynamics import go_free, min_gap2, solve
-from llmforage.engine.jit import njit, prange
+from llmforage.engine.dynamics import PA, PB, go_free, min_gap2, solve, steps_room
+from llmforage.engine.jit import NO_REFS, njit, prange
 from llmforage.engine.motion_reference import (
     AVOID_CONE,
     EPS,
@@ -71,6 +71,9 @@ from llmforage.engine.state import GEOMETRIC, PROX_FOOTBOT, WAITING, WHEEL_ZERO
 #: Trials of at most this many robots gather their neighbours from all robots: below it the spatial hash
 #: costs more than the distances it saves.
 BRUTE_FORCE_MAX = 48
+#: |vy| / vx of a reading vector beyond which its bearing is outside the avoidance cone for certain (a
+#: relative margin of 1e-6 over the cone's tangent covers atan2's rounding).
+CONE_SLOPE = math.tan(AVOID_CONE + EPS) * (1.0 + 1e-6)
 #: Neighbours kept per robot at first; a denser crowd grows the room.
 NEIGHBOUR_ROOM = 16
 
@@ -78,7 +81,7 @@ NEIGHBOUR_ROOM = 16
 Scratch = namedtuple(
     "Scratch",
     "px py pth cx cy start fill order spx spy mask cand ncand best moved clash pcs npc hot parent root "
-    "count first members local alone",
+    "count first members local alone wb wcmd wlast wp wf",
 )
 
 
@@ -103,6 +106,8 @@ def make_scratch(n, room, c):
         np.empty((n, pieces_room(c), 4)), np.zeros(n, np.int64), np.empty(n, np.uint8),
         np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n + 1, np.int64), np.empty(n + 1, np.int64),
         np.empty(n, np.int64), np.empty(n, np.int64), np.zeros(n, np.uint8),
+        np.empty((n, 9)), np.empty((n, steps_room(c), 3)), np.empty(n, np.int64),
+        np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)),
     )  # fmt: skip
 
 
@@ -113,7 +118,8 @@ def with_room(s, room):
     return Scratch(
         s.px, s.py, s.pth, s.cx, s.cy, s.start, s.fill, s.order, s.spx, s.spy, s.mask,
         np.empty((n, room + 1), np.int32), s.ncand, s.best, s.moved, s.clash, s.pcs, s.npc, s.hot,
-        s.parent, s.root, s.count, s.first, s.members, s.local, s.alone,
+        s.parent, s.root, s.count, s.first, s.members, s.local, s.alone, s.wb, s.wcmd, s.wlast,
+        np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)),
     )  # fmt: skip
 
 
@@ -236,11 +242,13 @@ def reading(s, curve):
 def _bearing(i, px, py, pth, cand, ncand, best, c):
     """The proximity ring of robot i with the robots at poses (px, py, pth): the bearing (rad) of the mean
     reading vector of the 24 rays, each reading the first robot body or front bump it hits within range
-    (or 0); nan when nothing is."""
+    (or 0); nan when nothing is, or when the vector points outside the avoidance cone by a margin (the
+    only use of the bearing is to test it against the cone: most readings are of robots beside or behind,
+    and their atan2 is skipped)."""
     xi = px[i]
     yi = py[i]
-    ci = math.cos(pth[i])
-    si = math.sin(pth[i])
+    ci = 0.0
+    si = 0.0
     body = c.radius
     reach = sensing_reach(c)
     reach2 = reach * reach
@@ -257,6 +265,8 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
         if near == 0:
             for k in range(N_RAYS):
                 row[k] = np.inf
+            ci = math.cos(pth[i])
+            si = math.sin(pth[i])
         near += 1
         # the other robot's centre, and its bump's, in this robot's frame
         lx = ox * ci + oy * si
@@ -282,6 +292,8 @@ def _bearing(i, px, py, pth, cand, ncand, best, c):
         vx += value * RAY_COS[k]
         vy += value * RAY_SIN[k]
     if vx == 0.0 and vy == 0.0:
+        return np.nan
+    if vx <= 0.0 or abs(vy) > CONE_SLOPE * vx:  # |atan2(vy, vx)| is beyond the cone for certain
         return np.nan
     return math.atan2(vy, vx)
 
@@ -461,18 +473,15 @@ def _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first
 
 
 @njit(inline="always", cache=True)
-def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, local):
-    """Component k's pairs that could touch (in index order of their lower robot), then its physics."""
+def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, w):
+    """Component k's pairs that could touch (in index order of their lower robot), then its physics; its
+    pairs take the rows of ``w.wp`` from ``first[k] * room`` (room: the neighbours a robot can hold), so
+    components solved at once use rows of their own."""
+    wb, wcmd, wlast, wp, wf = w
     lo = first[k]
     size = first[k + 1] - lo
     group = members[lo : lo + size]
-    for a in range(size):
-        local[group[a]] = a
-    room = 0
-    for a in range(size):
-        room += ncand[group[a]]
-    pa = np.empty(room, np.int64)
-    pb = np.empty(room, np.int64)
+    p0 = lo * cand.shape[1]
     npairs = 0
     reach = contact_reach(c, span)
     reach2 = reach * reach
@@ -484,10 +493,10 @@ def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, fi
                 continue
             if (px[j] - px[i]) ** 2 + (py[j] - py[i]) ** 2 >= reach2:
                 continue
-            pa[npairs] = a
-            pb[npairs] = local[j]
+            wp[p0 + npairs, PA] = i
+            wp[p0 + npairs, PB] = j
             npairs += 1
-    solve(rb, group, size, pa, pb, npairs, px, py, pcs, npc, c, tr.wall, span)
+    solve(rb, group, size, wp, wf, p0, npairs, wb, wcmd, wlast, px, py, pcs, npc, c, tr.wall, span)
 
 
 @njit(inline="always", cache=True)
@@ -573,7 +582,7 @@ def _whole_tick(rb, i, tr, c, px, py, cand, ncand, pcs, npc, moved):
 
 @njit(inline="always", cache=True)
 def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                  first, members, local, alone):  # fmt: skip
+                  first, members, local, alone, w):  # fmt: skip
     """After a span's move, one robot after another: the free paths (the robots' poses and pieces, from
     px, py) become where the bodies end the span; robots alone this tick are done already."""
     if c.contact == GEOMETRIC:
@@ -589,13 +598,13 @@ def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, np
             hot[i] = _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc)
     ncomp = _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local)
     for k in range(ncomp):
-        _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, local)
+        _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, w)
     for i in range(n):
         if alone[i] == 0:
             _free(rb, i, tr.wall, root, count, pcs, npc)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def tick_serial(rb, trials, b, consts, s, t0):
     """Sense, move and touch every robot of trial b through the tick [t0, t0 + dt), one robot after
     another: the ring is read at every controller instant of the tick (the reference's 16 Hz), and the
@@ -605,7 +614,9 @@ def tick_serial(rb, trials, b, consts, s, t0):
     The scratch's arrays are taken out of ``s`` once: numba counts a reference every time a loop reads
     an array out of a tuple, which would cost more than the loops' own work."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local, alone = s[11:]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    alone = s.alone
+    w = s[26:]  # the solver's workspace (engine.dynamics)
     tr = trials[b]
     c = consts[0]
     n = tr.n_robots
@@ -637,7 +648,7 @@ def tick_serial(rb, trials, b, consts, s, t0):
             if alone[i] == 0:
                 _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved)
         _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root,
-                      count, first, members, local, alone)  # fmt: skip
+                      count, first, members, local, alone, w)  # fmt: skip
         if last:
             return 0
         t += span
@@ -661,14 +672,14 @@ def _chunk(k, n):
 # _advance_chunk), and it cannot look inside a call.
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _gather_chunk(k, n, consts, px, py, cx, cy, start, order, spx, spy, mask, cand, ncand):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
         _gather_one(i, n, consts[0], px, py, cx, cy, start, order, spx, spy, mask, cand, ncand)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -676,7 +687,7 @@ def _sense_chunk(rb, k, n, consts, px, py, pth, cand, ncand, best, alone):
             _sense_one(rb, i, consts[0], px, py, pth, cand, ncand, best)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, npc, moved, alone):
     """_advance_one over a chunk, compiled as a function of its own for the parallel loop to call (not
     inlined): numba's parfor pass removes as dead the writes into a record's array fields
@@ -690,7 +701,7 @@ def _advance_chunk(rb, k, n, trials, b, consts, span, px, py, cand, ncand, pcs, 
             _advance_one(rb, i, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, moved)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _alone_chunk(rb, k, n, trials, b, consts, px, py, cand, ncand, pcs, npc, moved, alone, hot):
     lo, hi = _chunk(k, n)
     together = 0
@@ -702,7 +713,7 @@ def _alone_chunk(rb, k, n, trials, b, consts, px, py, cand, ncand, pcs, npc, mov
     return together
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -710,7 +721,7 @@ def _clash_chunk(rb, k, n, consts, px, py, cand, ncand, moved, clash, alone):
             clash[i] = _clash(rb, i, consts[0], px, py, cand, ncand, moved)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _settle_chunk(rb, k, n, px, py, clash, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -718,7 +729,7 @@ def _settle_chunk(rb, k, n, px, py, clash, alone):
             _settle(rb, i, px, py, clash)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -726,19 +737,19 @@ def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, al
             hot[i] = _screen(rb, i, consts[0], span, px, py, cand, ncand, pcs, npc)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first, members, local):
     return _components(n, consts[0], span, px, py, cand, ncand, hot, parent, root, count, first, members,
                        local)  # fmt: skip
 
 
-@njit(cache=True)
-def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first, members, local):
+@njit(**NO_REFS)
+def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first, members, w):
     _solve_component(rb, k, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, root, first, members,
-                     local)  # fmt: skip
+                     w)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -746,7 +757,7 @@ def _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone):
             _free(rb, i, trials[b].wall, root, count, pcs, npc)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _snapshot_chunk(rb, k, n, px, py, pth, alone):
     lo, hi = _chunk(k, n)
     for i in range(lo, hi):
@@ -754,7 +765,7 @@ def _snapshot_chunk(rb, k, n, px, py, pth, alone):
             _snapshot(rb, i, px, py, pth)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask):
     _prepare(rb, n, consts[0], px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
 
@@ -765,7 +776,9 @@ def tick_parallel(rb, trials, b, consts, s, t0):
     over numba's threads (the same result).  Records are taken from their arrays inside the loops: numba
     cannot pass a record into a parallel loop."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local, alone = s[11:]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    alone = s.alone
+    w = s[26:]  # the solver's workspace (engine.dynamics)
     n = trials[b].n_robots
     chunks = (n + CHUNK - 1) // CHUNK
     _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
@@ -804,7 +817,7 @@ def tick_parallel(rb, trials, b, consts, s, t0):
                                       members, local)  # fmt: skip
             for k in prange(ncomp):
                 _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first,
-                             members, local)  # fmt: skip
+                             members, w)  # fmt: skip
             for k in prange(chunks):
                 _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone)
         if last:
@@ -826,6 +839,7 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
     cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
     alone = s.alone  # all 0: every robot goes through the tick's spans
+    work = s[26:]  # the solver's workspace
     dt = c.dt
     lag = min(c.lag, dt)
     for r in range(n):
@@ -858,7 +872,7 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
                 rob.x, rob.y = _contact(r, px[r], py[r], rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
             moved[r] = 1 if (rob.x != px[r] or rob.y != py[r]) else 0
         _touch_serial(rb, n, tr, c, dt, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                      first, members, local, alone)  # fmt: skip
+                      first, members, local, alone, work)  # fmt: skip
         for r in range(n):
             out[t + 1, r, 0] = rb[r].x
             out[t + 1, r, 1] = rb[r].y

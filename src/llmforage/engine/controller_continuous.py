@@ -25,7 +25,7 @@ from llmforage.engine.cpfa_logic import (
     take_item,
 )
 from llmforage.engine.items import near
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.physics import resolve_contact
 from llmforage.engine.rng import normal, uniform, wrap
 from llmforage.engine.state import (
@@ -140,7 +140,7 @@ def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check,
         _search_step(rob, rng, tr, c, b, r)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
     """Arrivals at time t (the end of the last tick's motion), then the CPFA logic of every robot."""
     _arrivals(rb, rng, tr, c, pher, b, t, ev, ev_n, log)
@@ -164,7 +164,7 @@ def _outranks(rb, i, j):
     return i < j
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def move(rb, tr, c):
     """One tick of continuous-drive (or turn-then-go) motion for every robot of the trial."""
     n = tr.n_robots

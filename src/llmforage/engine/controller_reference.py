@@ -35,7 +35,7 @@ from llmforage.engine.cpfa_logic import (
     take_item,
 )
 from llmforage.engine.items import near
-from llmforage.engine.jit import njit, prange
+from llmforage.engine.jit import NO_REFS, njit, prange
 from llmforage.engine.motion_reference import SEARCH_REACHED_SQ, TARGET_TOL, set_target, stop
 from llmforage.engine.rng import normal, peek_uniform, uniform
 from llmforage.engine.state import (
@@ -171,14 +171,14 @@ def robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, ch
     decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, False)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
     """The decision logic of every robot of trial b at time t (``check``: a 0.5 s check)."""
     for r in range(tr.n_robots):
         robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
     # Robot r's nest bookkeeping and, if it is quiet, its decision (True: deferred).  A function of its own
     # for the parallel loop to call, not inlined: see engine.bodies._advance_apart.

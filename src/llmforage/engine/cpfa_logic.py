@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.motion_reference import set_target
 from llmforage.engine.pheromones import is_active, lay, roulette
 from llmforage.engine.rng import uniform
@@ -44,7 +44,7 @@ from llmforage.engine.state import (
 )
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def poisson_cdf(k, lam):
     """CDF_Pois(k; lam) = e^-lam sum_{i <= floor k} lam^i / i! (0 for k < 0)."""
     if k < 0:

@@ -30,7 +30,7 @@ import numpy as np
 from llmforage.engine import controller_continuous, controller_reference
 from llmforage.engine.bodies import NEIGHBOUR_ROOM, make_scratch, tick_parallel, tick_serial, with_room
 from llmforage.engine.cpfa_logic import random_edge_target
-from llmforage.engine.jit import njit, prange
+from llmforage.engine.jit import NO_REFS, njit, prange
 from llmforage.engine.nest import after_tick, before_tick, count_deposits
 from llmforage.engine.state import (
     CONTINUOUS,
@@ -102,59 +102,93 @@ def _answer_due(rb, tr, t):
 def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
                   nest_queue, nest_band, b, intra):  # fmt: skip
-    rb = robots[b]
-    tr = trials[b]
+    """Run trial b from tick[b] to stop_tick[b] or its next pause (a decision request, a full log): the
+    scratch is made here, the ticks run in _ticks (which allocates nothing), and a crowd denser than the
+    scratch's neighbour room gets a bigger one and the same tick again."""
     c = consts[0]
-    dt = c.dt
     # scratch of the bodies' passes (engine.bodies): start-of-tick poses, the spatial hash, pass results
-    n = max(tr.n_robots, 1)
+    n = max(trials[b].n_robots, 1)
     scratch = make_scratch(n, NEIGHBOUR_ROOM, c)
     # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
     band = np.empty(n, np.int64)
     trigger0 = np.empty(n)
     active0 = np.empty(n)
     deferred = np.empty(n, np.uint8)  # the robots whose logic runs after the quiet ones' (intra)
+    resume = False
+    while True:
+        need = _ticks(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
+                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
+                      nest_queue, nest_band, b, intra, scratch, band, trigger0, active0, deferred,
+                      resume)  # fmt: skip
+        if need == 0:
+            return
+        scratch = with_room(scratch, need + NEIGHBOUR_ROOM)
+        resume = True
+
+
+@njit(inline="always", cache=True)
+def _logic(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, i, stop_on_request, ev, ev_n, log,
+           nest_dep, intra, deferred):  # fmt: skip
+    """Step 1 of tick i: the controller's decision logic.  True: the trial pauses (an answer it waits
+    for, or the requests it raised)."""
+    tr = trials[b]
+    c = consts[0]
+    t = i * c.dt
+    if _answer_due(rb, tr, t):
+        tr.awaiting = 1
+        return True
+    tr.awaiting = 0
+    before = tr.n_req
+    deposited = tr.deposited
+    check = i % c.check_every == 0
+    if c.controller == REFERENCE and intra:
+        controller_reference.logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b,
+                                            t, check, ev, ev_n, log, deferred)  # fmt: skip
+    elif c.controller == REFERENCE:
+        controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n,
+                                   log)  # fmt: skip
+    else:
+        controller_continuous.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev,
+                                    ev_n, log)  # fmt: skip
+    tr.logic_done = 1
+    count_deposits(nest_dep, b, i, c, tr.deposited - deposited)
+    return stop_on_request and tr.n_req > before
+
+
+@njit(**NO_REFS)
+def _ticks(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick, stop_on_request,
+           fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep, nest_queue, nest_band, b, intra,
+           scratch, band, trigger0, active0, deferred, resume):  # fmt: skip
+    """The ticks of advance_trial.  Returns 0 at a pause or the stop tick, or the neighbour room the
+    bodies' scratch lacks (nothing of the tick moved yet: with ``resume`` the tick goes on from its
+    bodies)."""
+    rb = robots[b]
+    tr = trials[b]
+    c = consts[0]
+    dt = c.dt
     while True:
         i = tick[b]
         t = i * dt
-        if tr.logic_done == 0:
-            if _answer_due(rb, tr, t):
-                tr.awaiting = 1
-                return
-            tr.awaiting = 0
-            before = tr.n_req
-            deposited = tr.deposited
-            check = i % c.check_every == 0
-            if c.controller == REFERENCE and intra:
-                controller_reference.logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems,
-                                                    pher, b, t, check, ev, ev_n, log, deferred)  # fmt: skip
-            elif c.controller == REFERENCE:
-                controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
-                                           ev, ev_n, log)  # fmt: skip
-            else:
-                controller_continuous.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check,
-                                            ev, ev_n, log)  # fmt: skip
-            tr.logic_done = 1
-            count_deposits(nest_dep, b, i, c, tr.deposited - deposited)
-            if stop_on_request and tr.n_req > before:
-                return
-        if record_every > 0 and i % record_every == 0:
-            _record(fr_pose, fr_int, fr_trial, rb, tr, b, i // record_every)
-        if i >= stop_tick[b]:
-            return
-        if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
-            return
-        before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
+        if not resume:
+            if tr.logic_done == 0:
+                if _logic(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, i, stop_on_request,
+                          ev, ev_n, log, nest_dep, intra, deferred):  # fmt: skip
+                    return 0
+            if record_every > 0 and i % record_every == 0:
+                _record(fr_pose, fr_int, fr_trial, rb, tr, b, i // record_every)
+            if i >= stop_tick[b]:
+                return 0
+            if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
+                return 0
+            before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
+        resume = False
         if c.controller == REFERENCE:
-            while True:
-                if intra:
-                    need = tick_parallel(rb, trials, b, consts, scratch, t)
-                else:
-                    need = tick_serial(rb, trials, b, consts, scratch, t)
-                if need == 0:
-                    break
-                # a denser crowd than the room was made for
-                scratch = with_room(scratch, need + NEIGHBOUR_ROOM)
+            if intra:
+                need = tick_parallel(rb, trials, b, consts, scratch, t)
+            else:
+                need = tick_serial(rb, trials, b, consts, scratch, t)
+            if need > 0:  # a denser crowd than the room was made for
+                return need
         else:
             controller_continuous.move(rb, tr, c)
         after_tick(rb, tr, nest_band, b, band, trigger0, active0)

@@ -41,9 +41,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.state import CONTACT_SLOTS, SEARCHING
 
 #: Physics steps a contact that stopped touching keeps its impulses (Chipmunk's collisionPersistence).
@@ -64,7 +62,7 @@ def last_velocity(pcs, npc, i):
     return pcs[i, k, 1], pcs[i, k, 2]
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def min_gap2(pcs, npc, i, j, xi, yi, xj, yj):
     """The least squared distance between robots i and j over the tick when both follow their pieces from
     (xi, yi) and (xj, yj): piecewise straight motion, so a closest approach per common interval."""
@@ -100,9 +98,23 @@ def min_gap2(pcs, npc, i, j, xi, yi, xj, yj):
     return min(best, dx * dx + dy * dy)
 
 
+#: Columns of the solver's per-body workspace (``wb``, one row per robot of the trial).
+X, Y, VX, VY, SX, SY, PATH, FREE, TOUCH = range(9)
+#: Columns of the solver's per-pair workspaces: ``wp`` (int) and ``wf`` (float).
+PA, PB, AGE, ACTIVE = range(4)
+JN, JT, NX, NY = range(4)
+
+
 @njit(inline="always", cache=True)
-def _commands(pcs, npc, i, n_sub, h, cmd, a):
-    """cmd[a, s] = robot i's commanded (vx, vy, w) over physics step s, the time average of its pieces
+def steps_room(c):
+    """Physics steps a solve can need (the rows of ``wcmd`` per robot): a span is never longer than the
+    tick or the controller period."""
+    return int(math.ceil(max(c.dt, c.q) / c.h - 1e-9)) + 1
+
+
+@njit(inline="always", cache=True)
+def _commands(pcs, npc, i, n_sub, h, wcmd):
+    """wcmd[i, s] = robot i's commanded (vx, vy, w) over physics step s, the time average of its pieces
     (a piece boundary lies on a step boundary when the tick and the controller period are whole steps)."""
     k = 0
     left = pcs[i, 0, 0]
@@ -124,41 +136,45 @@ def _commands(pcs, npc, i, n_sub, h, cmd, a):
                     left = pcs[i, k, 0]
         done = h - need
         if done > 0.0:
-            cmd[a, s, 0] = vx / done
-            cmd[a, s, 1] = vy / done
-            cmd[a, s, 2] = w / done
+            wcmd[i, s, 0] = vx / done
+            wcmd[i, s, 1] = vy / done
+            wcmd[i, s, 2] = w / done
         else:  # past the last piece (rounding): the last command goes on
-            cmd[a, s, 0] = cmd[a, s - 1, 0] if s > 0 else 0.0
-            cmd[a, s, 1] = cmd[a, s - 1, 1] if s > 0 else 0.0
-            cmd[a, s, 2] = cmd[a, s - 1, 2] if s > 0 else 0.0
+            wcmd[i, s, 0] = wcmd[i, s - 1, 0] if s > 0 else 0.0
+            wcmd[i, s, 1] = wcmd[i, s - 1, 1] if s > 0 else 0.0
+            wcmd[i, s, 2] = wcmd[i, s - 1, 2] if s > 0 else 0.0
 
 
 @njit(inline="always", cache=True)
-def _servo(a, cmd, s, vx, vy, sx, sy, mass, jmax):
-    """One iteration of body a's wheel joint at step s; returns the largest velocity change."""
-    jx = sx[a] + mass * (cmd[a, s, 0] - vx[a])
-    jy = sy[a] + mass * (cmd[a, s, 1] - vy[a])
+def _servo(i, wcmd, s, wb, mass, jmax):
+    """One iteration of body i's wheel joint at step s; returns the largest velocity change."""
+    jx = wb[i, SX] + mass * (wcmd[i, s, 0] - wb[i, VX])
+    jy = wb[i, SY] + mass * (wcmd[i, s, 1] - wb[i, VY])
     length2 = jx * jx + jy * jy
     if length2 > jmax * jmax:
         scale = jmax / math.sqrt(length2)
         jx *= scale
         jy *= scale
-    dvx = (jx - sx[a]) / mass
-    dvy = (jy - sy[a]) / mass
-    sx[a] = jx
-    sy[a] = jy
-    vx[a] += dvx
-    vy[a] += dvy
+    dvx = (jx - wb[i, SX]) / mass
+    dvy = (jy - wb[i, SY]) / mass
+    wb[i, SX] = jx
+    wb[i, SY] = jy
+    wb[i, VX] += dvx
+    wb[i, VY] += dvy
     return max(abs(dvx), abs(dvy))
 
 
-@njit(cache=True)
-def solve(rb, members, k, pa, pb, npairs, px, py, pcs, npc, c, wall, span):
-    """Move the k robots ``members`` (global indices, ascending) of one component through the next
-    ``span`` seconds from their poses (px, py) with contacts between the pairs (pa[p], pb[p]) (local
-    indices, pa < pb), in whole physics steps no longer than ``c.h``: their positions, velocities, servo
-    impulses, contact caches, contact time and path are updated."""
+@njit(**NO_REFS)
+def solve(rb, members, k, wp, wf, p0, npairs, wb, wcmd, wlast, px, py, pcs, npc, c, wall, span):
+    """Move the k robots ``members`` (indices, ascending) of one component through the next ``span``
+    seconds from their poses (px, py) with contacts between the pairs ``wp[p0 + p, PA]``, ``wp[p0 + p,
+    PB]`` (robot indices, the first the lower), p < npairs, in whole physics steps no longer than
+    ``c.h``: their positions, velocities, servo impulses, contact caches, contact time and path are
+    updated.  ``wb``, ``wcmd``, ``wlast`` are the workspace of each robot, in its own rows, and ``wp``,
+    ``wf`` the pairs', from row p0: components solved at once use disjoint rows."""
     n_sub = max(1, int(math.ceil(span / c.h - 1e-9)))
+    if n_sub > wcmd.shape[1]:
+        raise ValueError("solve: a span of more physics steps than the workspace has room for")
     h = span / n_sub
     mass = c.mass
     inv_m = 1.0 / mass
@@ -167,154 +183,157 @@ def solve(rb, members, k, pa, pb, npairs, px, py, pcs, npc, c, wall, span):
     mu = c.mu
     radius = c.radius
     four_r2 = 4.0 * radius * radius
-    cmd = np.empty((k, n_sub, 3))
-    x = np.empty(k)
-    y = np.empty(k)
-    vx = np.empty(k)
-    vy = np.empty(k)
-    sx = np.empty(k)
-    sy = np.empty(k)
-    path = np.zeros(k)
-    free_path = np.zeros(k)
-    touch = np.zeros(k)
-    last_touch = np.full(k, -1, np.int64)
     for a in range(k):
         i = members[a]
         rob = rb[i]
-        x[a] = px[i]
-        y[a] = py[i]
-        vx[a] = rob.vx
-        vy[a] = rob.vy
-        sx[a] = rob.sx
-        sy[a] = rob.sy
-        _commands(pcs, npc, i, n_sub, h, cmd, a)
+        wb[i, X] = px[i]
+        wb[i, Y] = py[i]
+        wb[i, VX] = rob.vx
+        wb[i, VY] = rob.vy
+        wb[i, SX] = rob.sx
+        wb[i, SY] = rob.sy
+        wb[i, PATH] = 0.0
+        wb[i, TOUCH] = 0.0
+        wlast[i] = -1
+        _commands(pcs, npc, i, n_sub, h, wcmd)
+        free_path = 0.0
         for q in range(npc[i]):
-            free_path[a] += math.hypot(pcs[i, q, 1], pcs[i, q, 2]) * pcs[i, q, 0]
+            free_path += math.hypot(pcs[i, q, 1], pcs[i, q, 2]) * pcs[i, q, 0]
+        wb[i, FREE] = free_path
     # the pairs' accumulated impulses, from the lower robot's cache
-    jn = np.zeros(npairs)
-    jt = np.zeros(npairs)
-    age = np.full(npairs, NO_CONTACT, np.int64)
-    nx = np.empty(npairs)
-    ny = np.empty(npairs)
-    active = np.empty(npairs, np.int64)
-    for p in range(npairs):
-        lo = rb[members[pa[p]]]
-        partner = members[pb[p]]
+    for p in range(p0, p0 + npairs):
+        wf[p, JN] = 0.0
+        wf[p, JT] = 0.0
+        wp[p, AGE] = NO_CONTACT
+        lo = rb[wp[p, PA]]
+        partner = wp[p, PB]
         for q in range(CONTACT_SLOTS):
             if lo.c_with[q] == partner:
-                jn[p] = lo.c_jn[q]
-                jt[p] = lo.c_jt[q]
-                age[p] = lo.c_age[q]
+                wf[p, JN] = lo.c_jn[q]
+                wf[p, JT] = lo.c_jt[q]
+                wp[p, AGE] = lo.c_age[q]
     for s in range(n_sub):
         nact = 0
-        for p in range(npairs):
-            a = pa[p]
-            b = pb[p]
-            dx = x[b] - x[a]
-            dy = y[b] - y[a]
+        for p in range(p0, p0 + npairs):
+            a = wp[p, PA]
+            b = wp[p, PB]
+            dx = wb[b, X] - wb[a, X]
+            dy = wb[b, Y] - wb[a, Y]
             d2 = dx * dx + dy * dy
             if d2 < four_r2 and d2 > 0.0:
                 d = math.sqrt(d2)
-                nx[p] = dx / d
-                ny[p] = dy / d
-                if age[p] > PERSIST:  # a first contact starts from nothing
-                    jn[p] = 0.0
-                    jt[p] = 0.0
-                age[p] = 0
-                active[nact] = p
+                wf[p, NX] = dx / d
+                wf[p, NY] = dy / d
+                if wp[p, AGE] > PERSIST:  # a first contact starts from nothing
+                    wf[p, JN] = 0.0
+                    wf[p, JT] = 0.0
+                wp[p, AGE] = 0
+                wp[p0 + nact, ACTIVE] = p
                 nact += 1
-            elif age[p] < NO_CONTACT:
-                age[p] += 1
+            elif wp[p, AGE] < NO_CONTACT:
+                wp[p, AGE] += 1
         if nact == 0:
             # no contact: each servo alone, which one iteration solves exactly (its warm start cancels)
             for a in range(k):
-                sx[a] = 0.0
-                sy[a] = 0.0
-                _servo(a, cmd, s, vx, vy, sx, sy, mass, jmax)
+                i = members[a]
+                wb[i, SX] = 0.0
+                wb[i, SY] = 0.0
+                _servo(i, wcmd, s, wb, mass, jmax)
         else:
             for m in range(nact):  # warm start: contacts, then servos
-                p = active[m]
-                a = pa[p]
-                b = pb[p]
-                ix = jn[p] * nx[p] - jt[p] * ny[p]
-                iy = jn[p] * ny[p] + jt[p] * nx[p]
-                vx[a] -= ix * inv_m
-                vy[a] -= iy * inv_m
-                vx[b] += ix * inv_m
-                vy[b] += iy * inv_m
+                p = wp[p0 + m, ACTIVE]
+                a = wp[p, PA]
+                b = wp[p, PB]
+                jn = wf[p, JN]
+                jt = wf[p, JT]
+                nx = wf[p, NX]
+                ny = wf[p, NY]
+                ix = jn * nx - jt * ny
+                iy = jn * ny + jt * nx
+                wb[a, VX] -= ix * inv_m
+                wb[a, VY] -= iy * inv_m
+                wb[b, VX] += ix * inv_m
+                wb[b, VY] += iy * inv_m
                 for e in (a, b):
-                    if last_touch[e] != s:
-                        last_touch[e] = s
-                        touch[e] += h
+                    if wlast[e] != s:
+                        wlast[e] = s
+                        wb[e, TOUCH] += h
             for a in range(k):
-                vx[a] += sx[a] * inv_m
-                vy[a] += sy[a] * inv_m
+                i = members[a]
+                wb[i, VX] += wb[i, SX] * inv_m
+                wb[i, VY] += wb[i, SY] * inv_m
             for _it in range(c.iters):
                 most = 0.0
                 for m in range(nact):
-                    p = active[m]
-                    a = pa[p]
-                    b = pb[p]
-                    rvx = vx[b] - vx[a]
-                    rvy = vy[b] - vy[a]
-                    vrn = rvx * nx[p] + rvy * ny[p]
+                    p = wp[p0 + m, ACTIVE]
+                    a = wp[p, PA]
+                    b = wp[p, PB]
+                    nx = wf[p, NX]
+                    ny = wf[p, NY]
+                    rvx = wb[b, VX] - wb[a, VX]
+                    rvy = wb[b, VY] - wb[a, VY]
+                    vrn = rvx * nx + rvy * ny
                     # tangent (-ny, nx): each body's surface moves at w r across the contact
-                    vrt = -rvx * ny[p] + rvy * nx[p] - radius * (cmd[a, s, 2] + cmd[b, s, 2])
-                    old = jn[p]
-                    jn[p] = max(old - vrn * pair_mass, 0.0)
-                    dn = jn[p] - old
-                    limit = mu * jn[p]
-                    old = jt[p]
-                    jt[p] = min(max(old - vrt * pair_mass, -limit), limit)
-                    dt_ = jt[p] - old
-                    ix = (dn * nx[p] - dt_ * ny[p]) * inv_m
-                    iy = (dn * ny[p] + dt_ * nx[p]) * inv_m
-                    vx[a] -= ix
-                    vy[a] -= iy
-                    vx[b] += ix
-                    vy[b] += iy
+                    vrt = -rvx * ny + rvy * nx - radius * (wcmd[a, s, 2] + wcmd[b, s, 2])
+                    old = wf[p, JN]
+                    jn = max(old - vrn * pair_mass, 0.0)
+                    wf[p, JN] = jn
+                    dn = jn - old
+                    limit = mu * jn
+                    old = wf[p, JT]
+                    jt = min(max(old - vrt * pair_mass, -limit), limit)
+                    wf[p, JT] = jt
+                    dt_ = jt - old
+                    ix = (dn * nx - dt_ * ny) * inv_m
+                    iy = (dn * ny + dt_ * nx) * inv_m
+                    wb[a, VX] -= ix
+                    wb[a, VY] -= iy
+                    wb[b, VX] += ix
+                    wb[b, VY] += iy
                     most = max(most, abs(ix), abs(iy))
                 for a in range(k):
-                    most = max(most, _servo(a, cmd, s, vx, vy, sx, sy, mass, jmax))
+                    most = max(most, _servo(members[a], wcmd, s, wb, mass, jmax))
                 if most < CONVERGED:
                     break
         for a in range(k):
-            x[a] += vx[a] * h
-            y[a] += vy[a] * h
-            if x[a] > wall or x[a] < -wall:  # a wall stops the body (turtlebot arenas)
-                x[a] = min(max(x[a], -wall), wall)
-                vx[a] = 0.0
-            if y[a] > wall or y[a] < -wall:
-                y[a] = min(max(y[a], -wall), wall)
-                vy[a] = 0.0
-            path[a] += math.hypot(vx[a], vy[a]) * h
+            i = members[a]
+            wb[i, X] += wb[i, VX] * h
+            wb[i, Y] += wb[i, VY] * h
+            if wb[i, X] > wall or wb[i, X] < -wall:  # a wall stops the body (turtlebot arenas)
+                wb[i, X] = min(max(wb[i, X], -wall), wall)
+                wb[i, VX] = 0.0
+            if wb[i, Y] > wall or wb[i, Y] < -wall:
+                wb[i, Y] = min(max(wb[i, Y], -wall), wall)
+                wb[i, VY] = 0.0
+            wb[i, PATH] += math.hypot(wb[i, VX], wb[i, VY]) * h
     for a in range(k):
-        rob = rb[members[a]]
-        rob.x = x[a]
-        rob.y = y[a]
-        rob.vx = vx[a]
-        rob.vy = vy[a]
-        rob.sx = sx[a]
-        rob.sy = sy[a]
-        cx, cy = last_velocity(pcs, npc, members[a])
-        rob.pushed = 1 if abs(vx[a] - cx) > SETTLED or abs(vy[a] - cy) > SETTLED else 0
-        rob.t_contact += touch[a]
+        i = members[a]
+        rob = rb[i]
+        rob.x = wb[i, X]
+        rob.y = wb[i, Y]
+        rob.vx = wb[i, VX]
+        rob.vy = wb[i, VY]
+        rob.sx = wb[i, SX]
+        rob.sy = wb[i, SY]
+        cx, cy = last_velocity(pcs, npc, i)
+        rob.pushed = 1 if abs(rob.vx - cx) > SETTLED or abs(rob.vy - cy) > SETTLED else 0
+        rob.t_contact += wb[i, TOUCH]
         # the movement layer credited the free path; the body went this far instead
-        extra = path[a] - free_path[a]
+        extra = wb[i, PATH] - wb[i, FREE]
         rob.path[rob.state] += extra
         if rob.state == SEARCHING:
             rob.path_search[rob.informed] += extra
         for q in range(CONTACT_SLOTS):
             rob.c_with[q] = -1
-    for p in range(npairs):  # contacts that touch, or stopped touching a moment ago, keep their impulses
-        if age[p] <= PERSIST:
-            lo = rb[members[pa[p]]]
+    for p in range(p0, p0 + npairs):  # contacts that touch, or stopped touching a moment ago, keep them
+        if wp[p, AGE] <= PERSIST:
+            lo = rb[wp[p, PA]]
             for q in range(CONTACT_SLOTS):
                 if lo.c_with[q] < 0:
-                    lo.c_with[q] = members[pb[p]]
-                    lo.c_jn[q] = jn[p]
-                    lo.c_jt[q] = jt[p]
-                    lo.c_age[q] = age[p]
+                    lo.c_with[q] = wp[p, PB]
+                    lo.c_jn[q] = wf[p, JN]
+                    lo.c_jt[q] = wf[p, JT]
+                    lo.c_age[q] = wp[p, AGE]
                     break
 
 

@@ -8,6 +8,12 @@ every kernel module and list the module in ``KERNEL_MODULES`` (a test checks the
 
 numba chooses a function's cache location when the decorator runs, so the directory is set only while the
 kernel functions are being decorated (this module's ``njit``) and a user's own setting is restored after.
+
+Kernels that allocate nothing are compiled without numba's reference counting (``NO_REFS``): numba counts
+a reference, with an atomic instruction, each time code takes a view of an array (a row, an argument, an
+array read out of a tuple) and releases it after, and in the bodies' passes these counts cost about a
+quarter of a tick.  Such a kernel only reads and writes arrays its caller holds; numba refuses to compile
+one that allocates, so the option cannot hide a leak or a dangling array.
 """
 
 from __future__ import annotations
@@ -47,6 +53,10 @@ KERNEL_MODULES = (
 )
 
 
+#: ``njit`` options of a kernel that allocates nothing: no reference counting (numba's ``_nrt=False``).
+NO_REFS = {"cache": True, "_nrt": False}
+
+
 def kernel_source_hash(directory: Path = ENGINE_DIR, modules: tuple[str, ...] = KERNEL_MODULES) -> str:
     """sha256 over the kernel sources, the numba version and the Python version (16 hex digits)."""
     digest = hashlib.sha256()
@@ -82,7 +92,11 @@ def kernel_cache_dir() -> Path:
 
 
 def njit(**options):
-    """``numba.njit(**options)``; with ``cache=True`` the cache lives in ``kernel_cache_dir()``."""
+    """``numba.njit(**options)``; with ``cache=True`` the cache lives in ``kernel_cache_dir()``.
+
+    Reference counting is on unless the options turn it off (NO_REFS): numba would otherwise compile a
+    kernel called from a NO_REFS one without it too, and refuse the kernel if it allocates."""
+    options = {"_nrt": True, **options}
 
     def decorate(fn):
         if not options.get("cache"):
@@ -97,4 +111,4 @@ def njit(**options):
     return decorate
 
 
-__all__ = ["KERNEL_MODULES", "kernel_cache_dir", "kernel_source_hash", "njit", "prange"]
+__all__ = ["KERNEL_MODULES", "NO_REFS", "kernel_cache_dir", "kernel_source_hash", "njit", "prange"]

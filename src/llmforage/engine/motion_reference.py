@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from llmforage.engine.counters import credit
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.rng import wrap
 from llmforage.engine.state import (
     RETURNING,
@@ -290,7 +290,7 @@ def _slice(rob, c, seconds, pcs, npc, i):
         _follow(rob, kind, rate, seconds, pcs, npc, i)
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def integrate(rob, tr, c, dt, pcs, npc, i):
     """Run robot ``rob`` (index i)'s movement layer through the next ``dt`` seconds, exactly, event by
     event, as if nothing touched it; the body velocities it followed are robot i's pieces (``pcs[i]``, as

@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import math
 
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 
 _HX = 73856093
 _HY = 19349663
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def table_mask(n_robots):
     """Buckets - 1 for ``n_robots``: the power of two at or above 2 R, at least 16."""
     size = 16
@@ -36,7 +36,7 @@ def bucket(cx, cy, mask):
     return ((cx * _HX) ^ (cy * _HY)) & mask
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def build(px, py, n, inv_h, cx, cy, start, fill, order, mask):
     """Bin robots 0..n-1 at (px, py) into cells of side 1 / inv_h: ``order[start[k]:start[k + 1]]`` are
     the robots of bucket k in index order (``fill``: scratch of mask + 1 entries)."""

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from llmforage.engine.jit import njit
+from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.state import EMPTY_SLOT
 
 CHECK_PERIOD = 0.5  # the loop functions update pheromone weights every 0.5 s
@@ -37,7 +37,7 @@ def weight(p, now, lambda_d, clock):
     return math.exp(-lambda_d * (updated - p.t))
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def roulette(pher, tr, c, b, now, u):
     """The slot a CPFA roulette wheel picks with uniform u, in proportion to current weight (-1: none)."""
     total = 0.0
@@ -92,7 +92,7 @@ def lay(pher, tr, c, b, x, y, now):
     return stamp
 
 
-@njit(cache=True)
+@njit(**NO_REFS)
 def summary(pher, tr, c, b, now, x, y):
     """(active count, nearest distance, strongest weight, strongest x, strongest y) seen at the nest."""
     count = 0

@@ -48,5 +48,12 @@ def normal(rng, b, r):
 
 @njit(inline="always", cache=True)
 def wrap(a):
-    """An angle in [-pi, pi)."""
-    return (a + math.pi) % TWO_PI - math.pi
+    """An angle in [-pi, pi): ``(a + pi) % 2 pi - pi``, without the division where ``a + pi`` is within one
+    turn of the range, the case of nearly every call (a heading after one tick's turn).  Bit for bit the
+    same: fmod is exact, so Python's modulo of such an x is x itself or x + 2 pi."""
+    x = a + math.pi
+    if 0.0 < x < TWO_PI:
+        return x - math.pi
+    if -TWO_PI < x < 0.0:
+        return (x + TWO_PI) - math.pi
+    return x % TWO_PI - math.pi
