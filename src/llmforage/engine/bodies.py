@@ -611,8 +611,8 @@ def tick_serial(rb, trials, b, consts, s, t0):
     bodies move and touch from one instant to the next.  Returns 0, or (touching nothing) the neighbour
     room ``s.cand`` needs when it is too small.
 
-    The scratch's arrays are taken out of ``s`` once: numba counts a reference every time a loop reads
-    an array out of a tuple, which would cost more than the loops' own work."""
+    Compiled without reference counting (jit.NO_REFS), as every pass below: it allocates nothing, and the
+    counts numba would make for every view of an array cost more than the passes' own work."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
     cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
     alone = s.alone
@@ -657,8 +657,8 @@ def tick_serial(rb, trials, b, consts, s, t0):
                 _snapshot(rb, i, px, py, pth)
 
 
-#: Robots per call of a parallel pass: numba counts a reference to every array a call takes, which per
-#: robot would cost about what its work does (and more where two threads count the same array).
+#: Robots per call of a parallel pass: a call per robot would cost about what its work does (the call
+#: passes some twenty arrays, and the parallel loop's scheduling is per iteration).
 CHUNK = 64
 
 
