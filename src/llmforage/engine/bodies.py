@@ -51,7 +51,7 @@ import numpy as np
 from numba.cpython.unsafe.numbers import trailing_zeros
 
 from llmforage.engine.counters import credit
-from llmforage.engine.dynamics import PA, PB, go_free, min_gap2, solve, steps_room
+from llmforage.engine.dynamics import PA, PB, go_free, make_work, min_gap2, solve, work_with_room
 from llmforage.engine.jit import NO_REFS, njit, prange
 from llmforage.engine.motion_reference import (
     AVOID_CONE,
@@ -81,7 +81,7 @@ NEIGHBOUR_ROOM = 16
 Scratch = namedtuple(
     "Scratch",
     "px py pth cx cy start fill order spx spy mask cand ncand best moved clash pcs npc hot parent root "
-    "count first members local alone wb wcmd wlast wp wf",
+    "count first members slot alone work",
 )
 
 
@@ -105,9 +105,7 @@ def make_scratch(n, room, c):
         np.empty(n, np.uint8), np.empty(n, np.uint8),
         np.empty((n, pieces_room(c), 4)), np.zeros(n, np.int64), np.empty(n, np.uint8),
         np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n + 1, np.int64), np.empty(n + 1, np.int64),
-        np.empty(n, np.int64), np.empty(n, np.int64), np.zeros(n, np.uint8),
-        np.empty((n, 9)), np.empty((n, steps_room(c), 3)), np.empty(n, np.int64),
-        np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)),
+        np.empty(n, np.int64), np.empty(n, np.int64), np.zeros(n, np.uint8), make_work(n, room, c),
     )  # fmt: skip
 
 
@@ -118,8 +116,7 @@ def with_room(s, room):
     return Scratch(
         s.px, s.py, s.pth, s.cx, s.cy, s.start, s.fill, s.order, s.spx, s.spy, s.mask,
         np.empty((n, room + 1), np.int32), s.ncand, s.best, s.moved, s.clash, s.pcs, s.npc, s.hot,
-        s.parent, s.root, s.count, s.first, s.members, s.local, s.alone, s.wb, s.wcmd, s.wlast,
-        np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)),
+        s.parent, s.root, s.count, s.first, s.members, s.slot, s.alone, work_with_room(s.work, room),
     )  # fmt: skip
 
 
@@ -405,7 +402,7 @@ def _find(parent, i):
 
 
 @njit(inline="always", cache=True)
-def _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local):
+def _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, slot):
     """Label every robot with the lowest index of its component (``root``: pairs that could touch in the
     span link robots) and list the components to solve, those with a hot robot: the k-th, k < the count
     returned, is ``members[first[k]:first[k + 1]]`` (ascending); ``count[root]`` is k + 1 for its root and
@@ -461,23 +458,22 @@ def _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first
             first[k] += 1
     for k in range(ncomp):
         first[k + 1] += first[k]
-    fill = local  # scratch here: the next free place of each component
-    for k in range(ncomp):
-        fill[k] = first[k]
+    for k in range(ncomp):  # slot[k]: the next free place of component k
+        slot[k] = first[k]
     for i in range(n):
         k = count[root[i]] - 1
         if k >= 0:
-            members[fill[k]] = i
-            fill[k] += 1
+            members[slot[k]] = i
+            slot[k] += 1
     return ncomp
 
 
 @njit(inline="always", cache=True)
-def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, w):
+def _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, work):
     """Component k's pairs that could touch (in index order of their lower robot), then its physics; its
-    pairs take the rows of ``w.wp`` from ``first[k] * room`` (room: the neighbours a robot can hold), so
-    components solved at once use rows of their own."""
-    wb, wcmd, wlast, wp, wf = w
+    pairs take the rows of the workspace's ``wp`` from ``first[k] * room`` (room: the neighbours a robot
+    can hold), so components solved at once use rows of their own."""
+    wb, wcmd, wlast, wp, wf = work
     lo = first[k]
     size = first[k + 1] - lo
     group = members[lo : lo + size]
@@ -582,7 +578,7 @@ def _whole_tick(rb, i, tr, c, px, py, cand, ncand, pcs, npc, moved):
 
 @njit(inline="always", cache=True)
 def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                  first, members, local, alone, w):  # fmt: skip
+                  first, members, slot, alone, work):  # fmt: skip
     """After a span's move, one robot after another: the free paths (the robots' poses and pieces, from
     px, py) become where the bodies end the span; robots alone this tick are done already."""
     if c.contact == GEOMETRIC:
@@ -596,9 +592,9 @@ def _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, np
     for i in range(n):
         if alone[i] == 0:
             hot[i] = _screen(rb, i, c, span, px, py, cand, ncand, pcs, npc)
-    ncomp = _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, local)
+    ncomp = _components(n, c, span, px, py, cand, ncand, hot, parent, root, count, first, members, slot)
     for k in range(ncomp):
-        _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, w)
+        _solve_component(rb, k, tr, c, span, px, py, cand, ncand, pcs, npc, root, first, members, work)
     for i in range(n):
         if alone[i] == 0:
             _free(rb, i, tr.wall, root, count, pcs, npc)
@@ -614,9 +610,9 @@ def tick_serial(rb, trials, b, consts, s, t0):
     Compiled without reference counting (jit.NO_REFS), as every pass below: it allocates nothing, and the
     counts numba would make for every view of an array cost more than the passes' own work."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, slot = s[11:25]
     alone = s.alone
-    w = s[26:]  # the solver's workspace (engine.dynamics)
+    work = s.work  # the solver's (engine.dynamics)
     tr = trials[b]
     c = consts[0]
     n = tr.n_robots
@@ -648,7 +644,7 @@ def tick_serial(rb, trials, b, consts, s, t0):
             if alone[i] == 0:
                 _advance_one(rb, i, tr, c, span, px, py, cand, ncand, pcs, npc, moved)
         _touch_serial(rb, n, tr, c, span, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root,
-                      count, first, members, local, alone, w)  # fmt: skip
+                      count, first, members, slot, alone, work)  # fmt: skip
         if last:
             return 0
         t += span
@@ -738,15 +734,16 @@ def _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, al
 
 
 @njit(**NO_REFS)
-def _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first, members, local):
+def _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first, members, slot):
     return _components(n, consts[0], span, px, py, cand, ncand, hot, parent, root, count, first, members,
-                       local)  # fmt: skip
+                       slot)  # fmt: skip
 
 
 @njit(**NO_REFS)
-def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first, members, w):
+def _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first, members, wb,
+                 wcmd, wlast, wp, wf):  # fmt: skip
     _solve_component(rb, k, trials[b], consts[0], span, px, py, cand, ncand, pcs, npc, root, first, members,
-                     w)  # fmt: skip
+                     (wb, wcmd, wlast, wp, wf))  # fmt: skip
 
 
 @njit(**NO_REFS)
@@ -776,9 +773,10 @@ def tick_parallel(rb, trials, b, consts, s, t0):
     over numba's threads (the same result).  Records are taken from their arrays inside the loops: numba
     cannot pass a record into a parallel loop."""
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    cand, ncand, best, moved, clash, pcs, npc, hot, parent, root, count, first, members, slot = s[11:25]
     alone = s.alone
-    w = s[26:]  # the solver's workspace (engine.dynamics)
+    wb, wcmd, wlast, wp, wf = s.work  # the solver's (engine.dynamics), apart: numba's parallel loops
+    # cannot take a tuple read out of a tuple
     n = trials[b].n_robots
     chunks = (n + CHUNK - 1) // CHUNK
     _prepare_apart(rb, n, consts, px, py, pth, cx, cy, start, fill, order, spx, spy, mask)
@@ -814,10 +812,10 @@ def tick_parallel(rb, trials, b, consts, s, t0):
             for k in prange(chunks):
                 _screen_chunk(rb, k, n, consts, span, px, py, cand, ncand, pcs, npc, hot, alone)
             ncomp = _components_apart(n, consts, span, px, py, cand, ncand, hot, parent, root, count, first,
-                                      members, local)  # fmt: skip
+                                      members, slot)  # fmt: skip
             for k in prange(ncomp):
                 _solve_apart(rb, k, trials, b, consts, span, px, py, cand, ncand, pcs, npc, root, first,
-                             members, w)  # fmt: skip
+                             members, wb, wcmd, wlast, wp, wf)  # fmt: skip
             for k in prange(chunks):
                 _free_chunk(rb, k, n, trials, b, root, count, pcs, npc, alone)
         if last:
@@ -837,9 +835,9 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
     n = tr.n_robots
     s = make_scratch(n, NEIGHBOUR_ROOM, c)
     px, py, pth, cx, cy, start, fill, order, spx, spy, mask = s[:11]
-    cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, local = s[11:25]
+    cand, ncand, _best, moved, clash, pcs, npc, hot, parent, root, count, first, members, slot = s[11:25]
     alone = s.alone  # all 0: every robot goes through the tick's spans
-    work = s[26:]  # the solver's workspace
+    work = s.work  # the solver's (engine.dynamics)
     dt = c.dt
     lag = min(c.lag, dt)
     for r in range(n):
@@ -872,7 +870,7 @@ def drive_wheels(rb, trials, consts, commands, n_ticks, out, speeds):
                 rob.x, rob.y = _contact(r, px[r], py[r], rob.x, rob.y, px, py, cand, ncand, tr.wall, c.radius)
             moved[r] = 1 if (rob.x != px[r] or rob.y != py[r]) else 0
         _touch_serial(rb, n, tr, c, dt, px, py, cand, ncand, moved, clash, pcs, npc, hot, parent, root, count,
-                      first, members, local, alone, work)  # fmt: skip
+                      first, members, slot, alone, work)  # fmt: skip
         for r in range(n):
             out[t + 1, r, 0] = rb[r].x
             out[t + 1, r, 1] = rb[r].y

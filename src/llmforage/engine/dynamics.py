@@ -40,6 +40,9 @@ its free path by at most ``ramp_margin``) that the free path leaves out.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
+
+import numpy as np
 
 from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.state import CONTACT_SLOTS, SEARCHING
@@ -105,11 +108,31 @@ PA, PB, AGE, ACTIVE = range(4)
 JN, JT, NX, NY = range(4)
 
 
+#: The solver's workspace for the robots of one trial (see solve): ``wb`` (per robot, the columns above),
+#: ``wcmd`` (per robot and physics step, its command), ``wlast`` (per robot, its last step in contact),
+#: ``wp`` and ``wf`` (per pair that could touch: room for every robot's neighbours).
+Work = namedtuple("Work", "wb wcmd wlast wp wf")
+
+
 @njit(inline="always", cache=True)
 def steps_room(c):
     """Physics steps a solve can need (the rows of ``wcmd`` per robot): a span is never longer than the
     tick or the controller period."""
     return int(math.ceil(max(c.dt, c.q) / c.h - 1e-9)) + 1
+
+
+@njit(cache=True)
+def make_work(n, room, c):
+    """The workspace for n robots with room for ``room`` neighbours each."""
+    return Work(np.empty((n, 9)), np.empty((n, steps_room(c), 3)), np.empty(n, np.int64),
+                np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)))  # fmt: skip
+
+
+@njit(cache=True)
+def work_with_room(w, room):
+    """``w`` with pair rows for ``room`` neighbours per robot."""
+    n = w.wb.shape[0]
+    return Work(w.wb, w.wcmd, w.wlast, np.empty((n * (room + 1), 4), np.int64), np.empty((n * (room + 1), 4)))
 
 
 @njit(inline="always", cache=True)
