@@ -49,6 +49,49 @@ class LogKind(IntEnum):
     SEARCH = 6
 
 
+class LogColumn(IntEnum):
+    """Columns of an event-log row (``Simulation.ev[b, n]``, ``Trajectory.events[b]``): when, which robot,
+    what kind (LogKind), then four payload columns A-D whose meaning depends on the kind.  The names after D
+    are those payload columns by kind (aliases of A-D): ``picks[:, LogColumn.PICKUP_ITEM]``."""
+
+    TIME = 0
+    ROBOT = 1
+    KIND = 2
+    A = 3
+    B = 4
+    C = 5
+    D = 6
+    # pickup: the item's index, the density c it counted (itself included), the site it remembers
+    PICKUP_ITEM = 3
+    PICKUP_DENSITY = 4
+    PICKUP_SITE_X = 5
+    PICKUP_SITE_Y = 6
+    # deposit: the trial's deposits so far (this one included), where the robot was
+    DEPOSIT_TOTAL = 3
+    DEPOSIT_X = 4
+    DEPOSIT_Y = 5
+    # pheromone: where it lies (the robot's remembered site), the time its decay counts from
+    PHEROMONE_X = 3
+    PHEROMONE_Y = 4
+    PHEROMONE_STAMP = 5
+    # request: the decision point (Event), where the robot was
+    REQUEST_EVENT = 3
+    REQUEST_X = 4
+    REQUEST_Y = 5
+    # action: the action carried out (Action), the event it answered, the pheromone slot it named
+    ACTION_TAKEN = 3
+    ACTION_EVENT = 4
+    ACTION_SLOT = 5
+    # give_up: 1 when a decision chose it (RETURN_FOR_INFO), 0 when p_r did; where the robot was
+    GIVE_UP_BY_DECISION = 3
+    GIVE_UP_X = 4
+    GIVE_UP_Y = 5
+    # search: 1 an informed search, 0 uninformed; where it began
+    SEARCH_INFORMED = 3
+    SEARCH_X = 4
+    SEARCH_Y = 5
+
+
 class Event(IntEnum):
     """The three decision points of LLM-Foraging (paper Sec. 4, Fig. 2)."""
 

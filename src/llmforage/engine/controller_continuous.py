@@ -6,7 +6,8 @@ Per tick and robot: the CPFA logic on the 0.5 s check (p_s, pickup of the NEARES
 radius with the item's position remembered as the site, p_r, a search step of the search heading plus
 N(0, omega) or N(0, sigma(t)), reflected at the forage range); motion towards the target under the preset's
 limits (continuous drive, or turn-then-go), a pairwise yield to robots that rank higher (carrying, then the
-lower id) within the safety distance and +-60 deg ahead, a detour after 3 s stuck; then arrivals.
+lower id) within the safety distance and +-60 deg ahead, a detour after 3 s stuck; then arrivals.  The logic
+of a trial takes the batch's arrays as one state.Batch and trial b.
 """
 
 from __future__ import annotations
@@ -141,8 +142,15 @@ def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check,
 
 
 @njit(**NO_REFS)
-def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
-    """Arrivals at time t (the end of the last tick's motion), then the CPFA logic of every robot."""
+def logic(batch, b, t, check):
+    """Arrivals at time t (the end of the last tick's motion), then the CPFA logic of every robot of trial b
+    of ``batch`` (state.Batch)."""
+    rb = batch.robots[b]
+    tr = batch.trials[b]
+    c = batch.consts[0]
+    rng, pher, log = batch.rng, batch.pher, batch.log
+    items, ialive, cstart, citems = batch.items, batch.ialive, batch.cstart, batch.citems
+    ev, ev_n = batch.ev, batch.ev_n
     _arrivals(rb, rng, tr, c, pher, b, t, ev, ev_n, log)
     for r in range(tr.n_robots):
         rob = rb[r]

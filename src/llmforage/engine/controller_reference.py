@@ -18,6 +18,8 @@ Per engine tick, for every robot, before it moves:
 - RETURNING, every tick: inside the nest (r < nest radius) deposit, maybe lay a pheromone, ask for the
   next trip, with no stop: the segment towards the centre is not cancelled, so the robot drives on.
 - SURVEYING runs inside the movement layer (engine.motion_reference.survey_instant).
+
+The logic of a trial (logic, logic_parallel) takes the batch's arrays as one state.Batch and trial b.
 """
 
 from __future__ import annotations
@@ -82,8 +84,9 @@ def informed_step(rob, rng, tr, c, b, r):
 
 
 @njit(inline="always", cache=True)
-def decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, quiet_only):
-    """Robot r's decision logic at time t, after its nest bookkeeping.
+def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
+    """Robot r's decision logic at time t, after its nest bookkeeping (``batch``: state.Batch; ``rb``, ``tr``
+    and ``c``: its trial's robots, its trial's record and the constants, taken from it).
 
     With ``quiet_only`` the robot acts only where its logic reads and writes nothing but its own record
     and random stream, and the trial's constants (a quiet robot; returns False).  Anywhere else it stops
@@ -96,6 +99,9 @@ def decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, 
     deferred ones run in index order (logic_parallel), with the result of all in index order.  The one
     shared thing a quiet robot reads is ``ialive``, when its pickup query finds nothing: items only
     disappear within a tick, so the robots before it in index order could not have made it find one."""
+    rng, pher, log = batch.rng, batch.pher, batch.log
+    items, ialive, cstart, citems = batch.items, batch.ialive, batch.cstart, batch.citems
+    ev, ev_n = batch.ev, batch.ev_n
     rob = rb[r]
     state = rob.state
     if state == WAITING:
@@ -166,43 +172,47 @@ def decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, 
 
 
 @njit(inline="always", cache=True)
-def robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+def robot_logic(batch, rb, tr, c, b, r, t, check):
     nest_bookkeeping(rb[r], c, t, c.dt)
-    decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, False)
+    decide(batch, rb, tr, c, b, r, t, check, False)
 
 
 @njit(**NO_REFS)
-def logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
-    """The decision logic of every robot of trial b at time t (``check``: a 0.5 s check)."""
+def logic(batch, b, t, check):
+    """The decision logic of every robot of trial b of ``batch`` (state.Batch) at time t (``check``: a 0.5 s
+    check)."""
+    rb = batch.robots[b]
+    tr = batch.trials[b]
+    c = batch.consts[0]
     for r in range(tr.n_robots):
-        robot_logic(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log)
+        robot_logic(batch, rb, tr, c, b, r, t, check)
 
 
 @njit(**NO_REFS)
-def _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log):
+def _quiet_apart(batch, b, r, t, check):
     # Robot r's nest bookkeeping and, if it is quiet, its decision (True: deferred).  A function of its own
     # for the parallel loop to call, not inlined: see engine.bodies._advance_apart.
-    c = consts[0]
+    rb = batch.robots[b]
+    c = batch.consts[0]
     nest_bookkeeping(rb[r], c, t, c.dt)
-    tr = trials[b]
-    return decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, True)
+    tr = batch.trials[b]
+    return decide(batch, rb, tr, c, b, r, t, check, True)
 
 
 @njit(parallel=True, cache=True)
-def logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log,
-                   deferred):  # fmt: skip
+def logic_parallel(batch, b, t, check, deferred):
     """As logic (the same result): every robot's nest bookkeeping and the quiet robots' decisions spread
     over numba's threads, then the deferred robots' decisions one after another in index order
     (``deferred``: scratch of n_robots entries; see decide).  A deferred robot's bookkeeping runs before the
     decisions of the robots before it instead of after them: it touches only its own record, which theirs
     never read.  Records are taken from their arrays inside the loop: numba cannot pass a record into a
     parallel loop."""
-    n = trials[b].n_robots
+    n = batch.trials[b].n_robots
     for r in prange(n):
-        deferred[r] = _quiet_apart(rb, r, rng, trials, consts, items, ialive, cstart, citems, pher, b, t,
-                                   check, ev, ev_n, log)  # fmt: skip
-    tr = trials[b]
-    c = consts[0]
+        deferred[r] = _quiet_apart(batch, b, r, t, check)
+    rb = batch.robots[b]
+    tr = batch.trials[b]
+    c = batch.consts[0]
     for r in range(n):
         if deferred[r]:
-            decide(rb, r, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n, log, False)
+            decide(batch, rb, tr, c, b, r, t, check, False)

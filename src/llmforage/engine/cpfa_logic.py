@@ -2,7 +2,8 @@
 spec/llm-foraging.md for decision requests and actions).
 
 Random search locations, picking an item up, giving up, the nest arrival (deposit, pheromone laying, the
-decision request), carrying out an action, the event log and the trip bookkeeping of the behaviour profile.
+decision request), carrying out an action (apply_actions: a policy's answers into a state.Batch), the event
+log (rows by column name, state.COL_*) and the trip bookkeeping of the behaviour profile.
 How a robot moves and searches lives in the controllers (controller_reference, controller_continuous).
 """
 
@@ -19,6 +20,13 @@ from llmforage.engine.state import (
     A_PHER,
     A_RETURN,
     A_SITE,
+    COL_A,
+    COL_B,
+    COL_C,
+    COL_D,
+    COL_KIND,
+    COL_ROBOT,
+    COL_TIME,
     CONTINUOUS,
     DEPARTING,
     EV_ARRIVAL,
@@ -59,16 +67,18 @@ def poisson_cdf(k, lam):
 
 @njit(inline="always", cache=True)
 def log_event(ev, ev_n, b, t, r, kind, a, bb, cc, d):
+    """Row ev_n[b] of trial b's event log: time, robot, kind and the kind's payload a-d (codes.LogColumn
+    names them by kind).  A full log only counts the row (the driver pauses before it can be full)."""
     n = ev_n[b]
     if n < ev.shape[1]:
         row = ev[b, n]
-        row[0] = t
-        row[1] = r
-        row[2] = kind
-        row[3] = a
-        row[4] = bb
-        row[5] = cc
-        row[6] = d
+        row[COL_TIME] = t
+        row[COL_ROBOT] = r
+        row[COL_KIND] = kind
+        row[COL_A] = a
+        row[COL_B] = bb
+        row[COL_C] = cc
+        row[COL_D] = d
     ev_n[b] = n + 1
 
 
@@ -245,10 +255,11 @@ def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
 
 
 @njit(cache=True)
-def apply_actions(robots, rng, trials, c, pher, rows, robot_idx, actions, slots, release, now, execute_due,
-                  ev, ev_n, log):  # fmt: skip
-    """Give each (trial, robot) its action; one whose release time has come acts at once (when
-    ``execute_due``; else at its trial's next logic, which has not run yet for this tick)."""
+def apply_actions(batch, rows, robot_idx, actions, slots, release, now, execute_due):
+    """Give each (trial, robot) of ``batch`` (state.Batch) its action; one whose release time has come acts
+    at once (when ``execute_due``; else at its trial's next logic, which has not run yet for this tick)."""
+    robots = batch.robots
+    c = batch.consts[0]
     for k in range(rows.shape[0]):
         b = rows[k]
         r = robot_idx[k]
@@ -259,7 +270,8 @@ def apply_actions(robots, rng, trials, c, pher, rows, robot_idx, actions, slots,
         rob.rel_known = 0
         rob.wait_until = release[k]
         if execute_due and release[k] <= now[k] + 1e-9:
-            execute_action(rob, rng, trials[b], c, pher, b, r, now[k], ev, ev_n, log)
+            execute_action(rob, batch.rng, batch.trials[b], c, batch.pher, b, r, now[k], batch.ev, batch.ev_n,
+                           batch.log)  # fmt: skip
 
 
 @njit(inline="always", cache=True)

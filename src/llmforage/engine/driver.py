@@ -15,6 +15,9 @@ The nest measures (engine.nest) are counted here, in the trial's serial code aro
 bodies' tick: the deposits of step 1, and the queue, the robot-time and the avoidance by distance from the
 nest of step 3.
 
+Every kernel here takes the batch's arrays as one state.Batch (engine.sim.Simulation makes it), and the
+per-call choices (the stop ticks, whether to stop on requests, ``intra``) beside it.
+
 A trial's evolution depends on nothing but its own arrays, so its result never depends on its batch:
 trials run in parallel (numba prange) for large batches, and the robots of a big trial run in parallel
 inside each pass (``intra``) when the batch has fewer trials than threads; both give the same result as a
@@ -24,6 +27,8 @@ nothing but their own record and random stream, before the others' in index orde
 """
 
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 
@@ -42,13 +47,22 @@ from llmforage.engine.state import (
     WAITING,
 )
 
+#: Scratch of a trial's tick outside the bodies (arrays over its robots, made by advance_trial): each
+#: robot's distance band and avoidance counters at the tick's start (engine.nest.before_tick), and the
+#: robots whose logic runs after the quiet ones' (``intra``, controller_reference.logic_parallel).
+Marks = namedtuple("Marks", "band trigger0 active0 deferred")
+
 
 @njit(cache=True)
-def init_robots(robots, rng, trials, c):
-    """Start-up: every robot DEPARTING, uninformed, on its initial trip.  The reference controller heads
-    for the origin first (p_s is off until its first edge target), unless the trial starts on edge targets
-    (trial.start = "edge", a CHOICE for swarms that would queue for the nest centre); the continuous one
-    for a random search location drawn from the robot's own stream."""
+def init_robots(batch):
+    """Start-up of ``batch`` (state.Batch): every robot DEPARTING, uninformed, on its initial trip.  The
+    reference controller heads for the origin first (p_s is off until its first edge target), unless the
+    trial starts on edge targets (trial.start = "edge", a CHOICE for swarms that would queue for the nest
+    centre); the continuous one for a random search location drawn from the robot's own stream."""
+    robots = batch.robots
+    rng = batch.rng
+    trials = batch.trials
+    c = batch.consts[0]
     for b in range(robots.shape[0]):
         tr = trials[b]
         for r in range(tr.n_robots):
@@ -76,7 +90,10 @@ def init_robots(robots, rng, trials, c):
 
 
 @njit(inline="always", cache=True)
-def _record(fr_pose, fr_int, fr_trial, rb, tr, b, f):
+def _record(batch, rb, tr, b, f):
+    fr_pose = batch.fr_pose
+    fr_int = batch.fr_int
+    fr_trial = batch.fr_trial
     if f < fr_pose.shape[0]:
         for r in range(tr.n_robots):
             fr_pose[f, b, r, 0] = rb[r].x
@@ -99,27 +116,18 @@ def _answer_due(rb, tr, t):
 
 
 @njit(cache=True)
-def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                  stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                  nest_queue, nest_band, b, intra):  # fmt: skip
-    """Run trial b from tick[b] to stop_tick[b] or its next pause (a decision request, a full log): the
-    scratch is made here, the ticks run in _ticks (which allocates nothing), and a crowd denser than the
-    scratch's neighbour room gets a bigger one and the same tick again."""
-    c = consts[0]
+def advance_trial(batch, stop_tick, stop_on_request, b, intra):
+    """Run trial b of ``batch`` (state.Batch) from tick[b] to stop_tick[b] or its next pause (a decision
+    request, a full log): the scratch is made here, the ticks run in _ticks (which allocates nothing), and a
+    crowd denser than the scratch's neighbour room gets a bigger one and the same tick again."""
+    c = batch.consts[0]
     # scratch of the bodies' passes (engine.bodies): start-of-tick poses, the spatial hash, pass results
-    n = max(trials[b].n_robots, 1)
+    n = max(batch.trials[b].n_robots, 1)
     scratch = make_scratch(n, NEIGHBOUR_ROOM, c)
-    # scratch of the nest measures: each robot's distance band and avoidance counters at the tick's start
-    band = np.empty(n, np.int64)
-    trigger0 = np.empty(n)
-    active0 = np.empty(n)
-    deferred = np.empty(n, np.uint8)  # the robots whose logic runs after the quiet ones' (intra)
+    marks = Marks(np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n, np.uint8))
     resume = False
     while True:
-        need = _ticks(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                      nest_queue, nest_band, b, intra, scratch, band, trigger0, active0, deferred,
-                      resume)  # fmt: skip
+        need = _ticks(batch, stop_tick, stop_on_request, b, intra, scratch, marks, resume)
         if need == 0:
             return
         scratch = with_room(scratch, need + NEIGHBOUR_ROOM)
@@ -127,12 +135,12 @@ def advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, ph
 
 
 @njit(inline="always", cache=True)
-def _logic(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, i, stop_on_request, ev, ev_n, log,
-           nest_dep, intra, deferred):  # fmt: skip
+def _logic(batch, b, i, stop_on_request, intra, deferred):
     """Step 1 of tick i: the controller's decision logic.  True: the trial pauses (an answer it waits
     for, or the requests it raised)."""
-    tr = trials[b]
-    c = consts[0]
+    rb = batch.robots[b]
+    tr = batch.trials[b]
+    c = batch.consts[0]
     t = i * c.dt
     if _answer_due(rb, tr, t):
         tr.awaiting = 1
@@ -142,82 +150,71 @@ def _logic(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, i, s
     deposited = tr.deposited
     check = i % c.check_every == 0
     if c.controller == REFERENCE and intra:
-        controller_reference.logic_parallel(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b,
-                                            t, check, ev, ev_n, log, deferred)  # fmt: skip
+        controller_reference.logic_parallel(batch, b, t, check, deferred)
     elif c.controller == REFERENCE:
-        controller_reference.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev, ev_n,
-                                   log)  # fmt: skip
+        controller_reference.logic(batch, b, t, check)
     else:
-        controller_continuous.logic(rb, rng, tr, c, items, ialive, cstart, citems, pher, b, t, check, ev,
-                                    ev_n, log)  # fmt: skip
+        controller_continuous.logic(batch, b, t, check)
     tr.logic_done = 1
-    count_deposits(nest_dep, b, i, c, tr.deposited - deposited)
+    count_deposits(batch.nest_dep, b, i, c, tr.deposited - deposited)
     return stop_on_request and tr.n_req > before
 
 
 @njit(**NO_REFS)
-def _ticks(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick, stop_on_request,
-           fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep, nest_queue, nest_band, b, intra,
-           scratch, band, trigger0, active0, deferred, resume):  # fmt: skip
+def _ticks(batch, stop_tick, stop_on_request, b, intra, scratch, marks, resume):
     """The ticks of advance_trial.  Returns 0 at a pause or the stop tick, or the neighbour room the
     bodies' scratch lacks (nothing of the tick moved yet: with ``resume`` the tick goes on from its
     bodies)."""
-    rb = robots[b]
-    tr = trials[b]
-    c = consts[0]
+    rb = batch.robots[b]
+    tr = batch.trials[b]
+    c = batch.consts[0]
+    tick = batch.tick
+    record_every = batch.record_every
     dt = c.dt
     while True:
         i = tick[b]
         t = i * dt
         if not resume:
             if tr.logic_done == 0:
-                if _logic(rb, rng, trials, consts, items, ialive, cstart, citems, pher, b, i, stop_on_request,
-                          ev, ev_n, log, nest_dep, intra, deferred):  # fmt: skip
+                if _logic(batch, b, i, stop_on_request, intra, marks.deferred):
                     return 0
             if record_every > 0 and i % record_every == 0:
-                _record(fr_pose, fr_int, fr_trial, rb, tr, b, i // record_every)
+                _record(batch, rb, tr, b, i // record_every)
             if i >= stop_tick[b]:
                 return 0
-            if log and ev_n[b] >= ev.shape[1] - 8 * tr.n_robots:
+            if batch.log and batch.ev_n[b] >= batch.ev.shape[1] - 8 * tr.n_robots:
                 return 0
-            before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
+            before_tick(rb, tr, c, batch.nest_queue, batch.nest_band, b, i, marks.band, marks.trigger0,
+                        marks.active0)  # fmt: skip
         resume = False
         if c.controller == REFERENCE:
             if intra:
-                need = tick_parallel(rb, trials, b, consts, scratch, t)
+                need = tick_parallel(rb, batch.trials, b, batch.consts, scratch, t)
             else:
-                need = tick_serial(rb, trials, b, consts, scratch, t)
+                need = tick_serial(rb, batch.trials, b, batch.consts, scratch, t)
             if need > 0:  # a denser crowd than the room was made for
                 return need
         else:
             controller_continuous.move(rb, tr, c)
-        after_tick(rb, tr, nest_band, b, band, trigger0, active0)
+        after_tick(rb, tr, batch.nest_band, b, marks.band, marks.trigger0, marks.active0)
         tick[b] = i + 1
         tr.logic_done = 0
 
 
 @njit(parallel=True, cache=True)
-def advance_parallel(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                     stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                     nest_queue, nest_band):  # fmt: skip
-    """Run every trial b from tick[b] to stop_tick[b] (its logic included), or until it raises decision
-    requests (when stop_on_request); trials in parallel."""
-    for b in prange(robots.shape[0]):
-        advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                      nest_queue, nest_band, b, False)  # fmt: skip
+def advance_parallel(batch, stop_tick, stop_on_request):
+    """Run every trial b of ``batch`` (state.Batch) from tick[b] to stop_tick[b] (its logic included), or
+    until it raises decision requests (when stop_on_request); trials in parallel."""
+    for b in prange(batch.tick.shape[0]):
+        advance_trial(batch, stop_tick, stop_on_request, b, False)
 
 
 @njit(cache=True)
-def advance_serial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                   stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                   nest_queue, nest_band, intra):  # fmt: skip
+def advance_serial(batch, stop_tick, stop_on_request, intra):
     """As advance_parallel, one trial after another: for small batches, where waking a thread pool on
     every call costs more than it saves; with ``intra`` each big trial's robots run in parallel."""
-    for b in range(robots.shape[0]):
-        advance_trial(robots, rng, trials, consts, items, ialive, cstart, citems, pher, tick, stop_tick,
-                      stop_on_request, fr_pose, fr_int, fr_trial, record_every, ev, ev_n, log, nest_dep,
-                      nest_queue, nest_band, b, intra)  # fmt: skip
+    for b in range(batch.tick.shape[0]):
+        advance_trial(batch, stop_tick, stop_on_request, b, intra)
 
 
 __all__ = ["CONTINUOUS", "REFERENCE", "advance_parallel", "advance_serial", "init_robots"]

@@ -7,6 +7,9 @@
             sim.apply(batch, policy.decide(batch))
     results = sim.results()
 
+The trials' arrays are one named tuple, ``sim.batch`` (engine.state.Batch), which the kernels of
+engine.driver take whole; ``sim.robots``, ``sim.ev`` and the other fields read it.
+
 One seed per trial drives everything: ``numpy.random.SeedSequence(seed)`` spawns the children for the
 layout, for each robot's motion/decision stream, and for LLM sampling (``TrialSeeds``).  An unseeded trial
 draws a seed from fresh entropy and records it (Gymnasium's seeding rule).
@@ -116,8 +119,42 @@ def _check_batch(configs: list[SimConfig]) -> None:
             raise ValueError("all trials of a batch must share trial.tick and trial.duration")
 
 
+class _InBatch:
+    """``sim.robots`` is ``sim.batch.robots`` (one attribute per field of state.Batch, assignable)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, sim: Simulation | None, owner: type | None = None):
+        return self if sim is None else getattr(sim.batch, self.name)
+
+    def __set__(self, sim: Simulation, value: np.ndarray) -> None:
+        sim.batch = sim.batch._replace(**{self.name: value})
+
+
 class Simulation:
-    """State of B trials as named record arrays over (trial, robot); see engine.state for the fields."""
+    """State of B trials: ``batch`` (state.Batch), the named tuple of their arrays that the kernels take,
+    with record arrays over (trial, robot) and (trial); see engine.state for the fields.  Each array is also
+    an attribute of its own (``sim.robots``, ``sim.ev``)."""
+
+    robots = _InBatch()
+    rng = _InBatch()
+    trials = _InBatch()
+    consts = _InBatch()
+    items = _InBatch()
+    ialive = _InBatch()
+    cstart = _InBatch()
+    citems = _InBatch()
+    pher = _InBatch()
+    tick = _InBatch()
+    fr_pose = _InBatch()
+    fr_int = _InBatch()
+    fr_trial = _InBatch()
+    ev = _InBatch()
+    ev_n = _InBatch()
+    nest_dep = _InBatch()
+    nest_queue = _InBatch()
+    nest_band = _InBatch()
 
     def __init__(
         self,
@@ -174,26 +211,26 @@ class Simulation:
                 cache[key] = place_resources(c, np.random.default_rng(s.layout), a)
             layouts.append(cache[key])
         ni = max(max(len(x) for x in layouts), 1)
-        self.robots = np.zeros((nb, nr), dtype=S.ROBOT)
-        self.trials = np.zeros(nb, dtype=S.TRIAL)
-        self.rng = np.zeros((nb, nr), dtype=np.uint64)
-        self.items = np.zeros((nb, ni, 2))
-        self.ialive = np.zeros((nb, ni), dtype=np.uint8)
+        robots = np.zeros((nb, nr), dtype=S.ROBOT)
+        trials = np.zeros(nb, dtype=S.TRIAL)
+        rng = np.zeros((nb, nr), dtype=np.uint64)
+        items = np.zeros((nb, ni, 2))
+        ialive = np.zeros((nb, ni), dtype=np.uint8)
         cell = max(p.pickup_radius, p.density_radius)
         half = max(a.forage_half for a in arenas) + p.radius + 1.0
         ncx = int(math.ceil(2 * half / cell)) + 1
-        self.cstart = np.zeros((nb, ncx * ncx + 1), dtype=np.int64)
-        self.citems = np.zeros((nb, ni), dtype=np.int64)
-        self.pher = np.zeros((nb, cfgs[0].pheromones.capacity), dtype=S.PHEROMONE)
-        self.pher["t"] = S.EMPTY_SLOT
-        self.pher["t_laid"] = S.EMPTY_SLOT
+        cstart = np.zeros((nb, ncx * ncx + 1), dtype=np.int64)
+        citems = np.zeros((nb, ni), dtype=np.int64)
+        pher = np.zeros((nb, cfgs[0].pheromones.capacity), dtype=S.PHEROMONE)
+        pher["t"] = S.EMPTY_SLOT
+        pher["t_laid"] = S.EMPTY_SLOT
         for b, (cfg, arena, pts, seeds) in enumerate(
             zip(cfgs, arenas, layouts, self.trial_seeds, strict=True)
         ):
             n = len(pts)
-            self.items[b, :n] = pts
-            self.ialive[b, :n] = 1
-            tr = self.trials[b]
+            items[b, :n] = pts
+            ialive[b, :n] = 1
+            tr = trials[b]
             tr["forage"] = arena.forage_half
             tr["wall"] = arena.wall_half if math.isfinite(arena.wall_half) else 1e9
             tr["grid_origin"] = -half
@@ -208,8 +245,8 @@ class Simulation:
             cx = ((pts[:, 0] + half) / cell).astype(np.int64)
             cy = ((pts[:, 1] + half) / cell).astype(np.int64)
             cid = cx * ncx + cy
-            self.citems[b, :n] = np.argsort(cid, kind="stable")
-            self.cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
+            citems[b, :n] = np.argsort(cid, kind="stable")
+            cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
             r = cfg.trial.robots
             if given_poses is None:
                 poses = start_poses(p, r, arena)
@@ -217,26 +254,39 @@ class Simulation:
                 poses += np.random.default_rng(seeds.start).uniform(-jitter, jitter, poses.shape)
             else:
                 poses = _checked_poses(given_poses[b], r, b)
-            self.robots["x"][b, :r] = poses[:, 0]
-            self.robots["y"][b, :r] = poses[:, 1]
-            self.robots["th"][b, :r] = poses[:, 2]
-            self.rng[b, :r] = seeds.robot_states(r)
+            robots["x"][b, :r] = poses[:, 0]
+            robots["y"][b, :r] = poses[:, 1]
+            robots["th"][b, :r] = poses[:, 2]
+            rng[b, :r] = seeds.robot_states(r)
         self.layouts = layouts
         self.arenas = arenas
-        self.consts = make_consts(cfgs[0], self.dt, self.check_every)
-        self.tick = np.zeros(nb, dtype=np.int64)
+        consts = make_consts(cfgs[0], self.dt, self.check_every)
         nframes = self.n_ticks // self.record_every + 1 if self.record_every > 0 else 1
         shape = (nframes, nb, nr) if self.record_every > 0 else (1, 1, 1)
-        self.fr_pose = np.zeros((*shape, 3), dtype=np.float32)
-        self.fr_int = np.zeros((*shape, 2), dtype=np.int8)
-        self.fr_trial = np.zeros((shape[0], shape[1], 2), dtype=np.int32)
-        self.ev = np.zeros((nb, 4096 if self.log_events else 1, S.LOG_FIELDS))
-        self.ev_n = np.zeros(nb, dtype=np.int64)
-        c = self.consts[0]
-        self.nest_dep = np.zeros((nb, N.series_bins(self.n_ticks, int(c["dep_bin"]))), dtype=np.int64)
-        self.nest_queue = np.zeros((nb, N.series_bins(self.n_ticks, int(c["queue_bin"]))), dtype=np.int64)
-        self.nest_band = np.zeros((nb, 3, N.N_BANDS))
-        driver.init_robots(self.robots, self.rng, self.trials, self.consts[0])
+        c = consts[0]
+        self.batch = S.Batch(
+            robots=robots,
+            rng=rng,
+            trials=trials,
+            consts=consts,
+            items=items,
+            ialive=ialive,
+            cstart=cstart,
+            citems=citems,
+            pher=pher,
+            tick=np.zeros(nb, dtype=np.int64),
+            fr_pose=np.zeros((*shape, 3), dtype=np.float32),
+            fr_int=np.zeros((*shape, 2), dtype=np.int8),
+            fr_trial=np.zeros((shape[0], shape[1], 2), dtype=np.int32),
+            record_every=self.record_every,
+            ev=np.zeros((nb, 4096 if self.log_events else 1, S.LOG_FIELDS)),
+            ev_n=np.zeros(nb, dtype=np.int64),
+            log=self.log_events,
+            nest_dep=np.zeros((nb, N.series_bins(self.n_ticks, int(c["dep_bin"]))), dtype=np.int64),
+            nest_queue=np.zeros((nb, N.series_bins(self.n_ticks, int(c["queue_bin"]))), dtype=np.int64),
+            nest_band=np.zeros((nb, 3, N.N_BANDS)),
+        )
+        driver.init_robots(self.batch)
 
     # --- the loop ------------------------------------------------------------------------------------
     @property
@@ -266,16 +316,10 @@ class Simulation:
             self.n_trials, int(self.trials["n_robots"].max()), numba.get_num_threads(), self.controller
         )
         while True:
-            args = (
-                self.robots, self.rng, self.trials, self.consts, self.items, self.ialive, self.cstart,
-                self.citems, self.pher, self.tick, stop, True, self.fr_pose, self.fr_int, self.fr_trial,
-                self.record_every, self.ev, self.ev_n, self.log_events, self.nest_dep, self.nest_queue,
-                self.nest_band,
-            )  # fmt: skip
             if choice == "trials":
-                driver.advance_parallel(*args)
+                driver.advance_parallel(self.batch, stop, True)
             else:
-                driver.advance_serial(*args, choice == "robots")
+                driver.advance_serial(self.batch, stop, True, choice == "robots")
             batch = self._gather()
             at_stop = (self.tick >= stop) & (self.trials["logic_done"] == 1)
             if len(batch) or np.all(at_stop | (self.trials["awaiting"] == 1)):
@@ -286,7 +330,7 @@ class Simulation:
         if self.log_events and np.any(self.ev_n >= self.ev.shape[1] - 8 * self.trials["n_robots"]):
             grown = np.zeros((self.n_trials, self.ev.shape[1] * 2, S.LOG_FIELDS))
             grown[:, : self.ev.shape[1]] = self.ev
-            self.ev = grown
+            self.batch = self.batch._replace(ev=grown)
 
     def _gather(self) -> DecisionBatch:
         b, r = np.nonzero(self.robots["req"] == S.REQ_NEW)
@@ -376,9 +420,8 @@ class Simulation:
         release = batch.time + latency
         now = self.tick[batch.trial] * self.dt
         apply_actions(
-            self.robots, self.rng, self.trials, self.consts[0], self.pher, batch.trial, batch.robot,
-            act.astype(np.int64), actions.pheromone.astype(np.int64), release, now.astype(np.float64),
-            bool(execute_due), self.ev, self.ev_n, self.log_events,
+            self.batch, batch.trial, batch.robot, act.astype(np.int64), actions.pheromone.astype(np.int64),
+            release, now.astype(np.float64), bool(execute_due),
         )  # fmt: skip
 
     def run(self, policy, progress=None) -> list[TrialResult]:

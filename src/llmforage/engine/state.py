@@ -1,10 +1,14 @@
-"""Named engine state: numpy record dtypes over (trial, robot), and the integer codes the kernels use.
+"""Named engine state: one named tuple of a batch's arrays (Batch), numpy record dtypes over (trial,
+robot), the event log's columns, and the integer codes the kernels use.
 
-The whole swarm of a batch is a structured array ``robots[b, r]`` (ROBOT), one record per trial
-``trials[b]`` (TRIAL, which also carries that trial's seven CPFA parameters), and one record of constants
-``consts`` (CONSTS: the robot preset, the tick, the decision settings).  Kernels read and write fields by
-name (``rob.x``, ``tr.deposited``), as do Python and the tests (``sim.robots["x"]``); design.md asks for
-names instead of integer column indices, and numba compiles record field access to fixed offsets.
+A batch of trials is one ``Batch``: the whole swarm is a structured array ``robots[b, r]`` (ROBOT), one
+record per trial ``trials[b]`` (TRIAL, which also carries that trial's seven CPFA parameters), one record of
+constants ``consts`` (CONSTS: the robot preset, the tick, the decision settings), beside the items, the
+pheromones, the clocks and what the trials record.  The driver's kernels take the Batch and read its arrays
+by name (``batch.pher``), and records by field (``rob.x``, ``tr.deposited``), as do Python and the tests
+(``sim.robots["x"]``, ``sim.batch.robots``); the design asks for names instead of positions and integer
+column indices, and numba compiles both to fixed offsets.  The event log's rows are read by column name too
+(``COL_*`` here, ``codes.LogColumn`` in Python).
 
 Integer codes are taken from ``engine.codes`` at import, so the kernels cannot drift from the enums that
 policies, decisions and pictures use (numba freezes module globals as compile-time constants).
@@ -13,10 +17,11 @@ policies, decisions and pictures use (numba freezes module globals as compile-ti
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
-from llmforage.engine.codes import Action, Controller, Event, LogKind, RobotState, TripType
+from llmforage.engine.codes import Action, Controller, Event, LogColumn, LogKind, RobotState, TripType
 
 # --- codes (mirrors of engine.codes) ----------------------------------------------------------------
 DEPARTING = int(RobotState.DEPARTING)
@@ -59,7 +64,15 @@ LOG_REQUEST = int(LogKind.REQUEST)
 LOG_ACTION = int(LogKind.ACTION)
 LOG_GIVE_UP = int(LogKind.GIVE_UP)
 LOG_SEARCH = int(LogKind.SEARCH)
-LOG_FIELDS = 7  # time, robot, kind, a, b, c, d
+# Columns of an event-log row (codes.LogColumn): time, robot, kind, then the kind's payload A-D.
+COL_TIME = int(LogColumn.TIME)
+COL_ROBOT = int(LogColumn.ROBOT)
+COL_KIND = int(LogColumn.KIND)
+COL_A = int(LogColumn.A)
+COL_B = int(LogColumn.B)
+COL_C = int(LogColumn.C)
+COL_D = int(LogColumn.D)
+LOG_FIELDS = len(LogColumn)  # 7: the aliases by kind are not columns of their own
 
 # A request that is new (not yet handed out), or handed out and awaiting its answer.
 REQ_NONE, REQ_NEW, REQ_OUT = 0, 1, 2
@@ -259,3 +272,18 @@ PHEROMONE = np.dtype([("x", "f8"), ("y", "f8"), ("t", "f8"), ("t_laid", "f8")], 
 EMPTY_SLOT = -1e300  # laying time of a free pheromone slot
 
 PARAM_FIELDS = ("p_s", "p_r", "rho_u", "lambda_i", "lambda_sf", "lambda_lp", "lambda_d")
+
+#: A batch's arrays over its B trials, the one argument of the driver's kernels (engine.sim.Simulation
+#: makes it; ``sim.robots`` is ``sim.batch.robots``).  The world: ``robots[b, r]`` (ROBOT), ``rng[b, r]``
+#: (each robot's random stream, engine.rng), ``trials[b]`` (TRIAL), ``consts`` (one CONSTS record),
+#: ``items[b, i]`` (x, y) and ``ialive[b, i]`` (1: still in the arena), the items' spatial hash (the items of
+#: cell k are ``citems[b, cstart[b, k]:cstart[b, k + 1]]``, engine.items), ``pher[b, slot]`` (PHEROMONE) and
+#: ``tick[b]``.  What the trials record: every ``record_every`` ticks (0: never) a frame, ``fr_pose[f, b, r]``
+#: (x, y, heading), ``fr_int[f, b, r]`` (state, carrying) and ``fr_trial[f, b]`` (deposited, left); when
+#: ``log``, the event log ``ev[b, n]`` (LOG_FIELDS columns, COL_*) with ``ev_n[b]`` rows written; the nest
+#: measures (engine.nest) ``nest_dep[b]``, ``nest_queue[b]`` and ``nest_band[b]``.
+Batch = namedtuple(
+    "Batch",
+    "robots rng trials consts items ialive cstart citems pher tick "
+    "fr_pose fr_int fr_trial record_every ev ev_n log nest_dep nest_queue nest_band",
+)
