@@ -19,6 +19,7 @@ from llmforage.engine import pheromones as P
 from llmforage.engine import state as S
 from llmforage.engine.cascade import cascade_actions, poisson_cdf
 from llmforage.engine.codes import Action, Event
+from llmforage.engine.codes import LogColumn as Col
 from llmforage.engine.cpfa_logic import poisson_cdf as kernel_poisson_cdf
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.sim import Simulation
@@ -63,8 +64,8 @@ def _run(configs, seeds, policy, record_every=10):
 
 def _next_event(events: np.ndarray, i: int) -> np.ndarray | None:
     """The next event of the same robot after row i of a trial's log."""
-    robot = events[i, 1]
-    later = np.nonzero(events[i + 1 :, 1] == robot)[0]
+    robot = events[i, Col.ROBOT]
+    later = np.nonzero(events[i + 1 :, Col.ROBOT] == robot)[0]
     return events[i + 1 + later[0]] if len(later) else None
 
 
@@ -203,10 +204,12 @@ def _executed(traj, batch) -> np.ndarray:
     for q in range(len(batch)):
         ev = traj.events[int(batch.trial[q])]
         rows = ev[
-            (ev[:, 2] == KIND["action"]) & (ev[:, 1] == batch.robot[q]) & np.isclose(ev[:, 0], batch.time[q])
+            (ev[:, Col.KIND] == KIND["action"])
+            & (ev[:, Col.ROBOT] == batch.robot[q])
+            & np.isclose(ev[:, Col.TIME], batch.time[q])
         ]
         assert len(rows) == 1
-        out[q] = int(rows[0, 3])
+        out[q] = int(rows[0, Col.ACTION_TAKEN])
     return out
 
 
@@ -229,17 +232,19 @@ def test_engine_request_fields_are_consistent_with_the_log(cpfa_run):
         for q in range(len(batch)):
             b, r, t = int(batch.trial[q]), int(batch.robot[q]), float(batch.time[q])
             ev = traj.events[b]
-            mine = ev[(ev[:, 1] == r) & (ev[:, 0] <= t + 1e-9)]
-            assert batch.deposited_by_robot[q] == int((mine[:, 2] == KIND["deposit"]).sum())
-            picks = mine[mine[:, 2] == KIND["pickup"]]
+            mine = ev[(ev[:, Col.ROBOT] == r) & (ev[:, Col.TIME] <= t + 1e-9)]
+            assert batch.deposited_by_robot[q] == int((mine[:, Col.KIND] == KIND["deposit"]).sum())
+            picks = mine[mine[:, Col.KIND] == KIND["pickup"]]
             assert bool(batch.has_site[q]) == (len(picks) > 0)
             if len(picks):
                 last = picks[-1]
                 # the site is the robot's own position at the pickup (CPFA-ARGoS), logged with it
-                np.testing.assert_allclose((batch.site_x[q], batch.site_y[q]), last[5:7], atol=0)
-                assert math.hypot(*(traj.items[b][int(last[3])] - last[5:7])) < traj.robot_radius + 0.3
-                assert batch.density[q] == int(last[4])
-                assert batch.since_pickup[q] == pytest.approx(t - last[0])
+                site = last[[Col.PICKUP_SITE_X, Col.PICKUP_SITE_Y]]
+                np.testing.assert_allclose((batch.site_x[q], batch.site_y[q]), site, atol=0)
+                item = traj.items[b][int(last[Col.PICKUP_ITEM])]
+                assert math.hypot(*(item - site)) < traj.robot_radius + 0.3
+                assert batch.density[q] == int(last[Col.PICKUP_DENSITY])
+                assert batch.since_pickup[q] == pytest.approx(t - last[Col.TIME])
             assert not batch.carrying[q]
             assert math.hypot(batch.x[q], batch.y[q]) <= traj.nest_radius + 1e-9
 
@@ -349,7 +354,7 @@ def pheromone_run(request):
 
 
 def _laid_times(traj, b):
-    return traj.events_of(b, "pheromone")[:, 0]
+    return traj.events_of(b, "pheromone")[:, Col.TIME]
 
 
 def _expected_weights(traj, laid: np.ndarray, t: float, lambda_d: float) -> np.ndarray:
@@ -400,16 +405,17 @@ def test_pheromones_are_laid_at_the_pickup_site_only_with_fidelity(pheromone_run
     _cfg, _sim, traj, _rec = pheromone_run
     for b in range(traj.n_trials):
         ev = traj.events[b]
-        for i in np.nonzero(ev[:, 2] == KIND["pheromone"])[0]:
-            robot = ev[i, 1]
-            prior = ev[:i][ev[:i, 1] == robot]
+        for i in np.nonzero(ev[:, Col.KIND] == KIND["pheromone"])[0]:
+            robot = ev[i, Col.ROBOT]
+            prior = ev[:i][ev[:i, Col.ROBOT] == robot]
             # Laid right after that robot's deposit, at its last pickup's item position.
-            assert prior[-1, 2] == KIND["deposit"] and prior[-1, 0] == ev[i, 0]
-            pick = prior[prior[:, 2] == KIND["pickup"]][-1]
-            np.testing.assert_allclose(ev[i, 3:5], pick[5:7], atol=0)
+            assert prior[-1, Col.KIND] == KIND["deposit"] and prior[-1, Col.TIME] == ev[i, Col.TIME]
+            pick = prior[prior[:, Col.KIND] == KIND["pickup"]][-1]
+            laid_at = ev[i, [Col.PHEROMONE_X, Col.PHEROMONE_Y]]
+            np.testing.assert_allclose(laid_at, pick[[Col.PICKUP_SITE_X, Col.PICKUP_SITE_Y]], atol=0)
             # The fidelity flag was set: no give-up between that pickup and this deposit.
-            since = prior[prior[:, 0] >= pick[0]]
-            assert not np.any(since[:, 2] == KIND["give_up"])
+            since = prior[prior[:, Col.TIME] >= pick[Col.TIME]]
+            assert not np.any(since[:, Col.KIND] == KIND["give_up"])
 
 
 def test_pheromone_capacity_keeps_the_newest():
@@ -458,19 +464,21 @@ def test_follow_pheromone_goes_to_an_active_pheromone(pheromone_run):
     followed = 0
     for b in range(traj.n_trials):
         ev = traj.events[b]
-        for i in np.nonzero((ev[:, 2] == KIND["action"]) & (ev[:, 3] == int(Action.FOLLOW_PHEROMONE)))[0]:
+        acts = ev[:, Col.KIND] == KIND["action"]
+        follows = acts & (ev[:, Col.ACTION_TAKEN] == int(Action.FOLLOW_PHEROMONE))
+        for i in np.nonzero(follows)[0]:
             nxt = _next_event(ev, i)
             if nxt is None:
                 continue
-            active = traj.pheromones_at(b, ev[i, 0])
-            assert nxt[2] == KIND["search"] and nxt[3] == 1.0, "informed search next"
-            gap = np.hypot(active[:, 0] - nxt[4], active[:, 1] - nxt[5]).min()
+            active = traj.pheromones_at(b, ev[i, Col.TIME])
+            assert nxt[Col.KIND] == KIND["search"] and nxt[Col.SEARCH_INFORMED] == 1.0, "informed search next"
+            gap = np.hypot(active[:, 0] - nxt[Col.SEARCH_X], active[:, 1] - nxt[Col.SEARCH_Y]).min()
             if gap > 0.05 and traj.pheromone_clock == 1:
                 # A pheromone laid at a site beyond the forage range (a robot picks up where it stands,
                 # which may be past the range) is an out-of-range target: the robot's own position
                 # replaces it and it searches where it is, at once (BaseController::SetTarget).
                 beyond = np.abs(active[:, :2]).max(axis=1) > traj.forage_half[b] + 1e-9
-                assert beyond.any() and nxt[0] - ev[i, 0] <= 0.1 + 1e-9
+                assert beyond.any() and nxt[Col.TIME] - ev[i, Col.TIME] <= 0.1 + 1e-9
                 continue
             assert gap <= (0.05 if traj.pheromone_clock == 1 else preset.safety_distance)
             followed += 1
@@ -490,21 +498,23 @@ def test_site_fidelity_returns_to_the_remembered_site():
         for q in np.nonzero(batch.has_site)[0]:
             b, r, t = int(batch.trial[q]), int(batch.robot[q]), float(batch.time[q])
             ev = traj.events[b]
-            i = np.nonzero((ev[:, 2] == KIND["action"]) & (ev[:, 1] == r) & np.isclose(ev[:, 0], t))[0]
-            assert len(i) == 1 and ev[i[0], 3] == int(Action.USE_SITE_FIDELITY)
+            mine = (ev[:, Col.ROBOT] == r) & np.isclose(ev[:, Col.TIME], t)
+            acted = (ev[:, Col.KIND] == KIND["action"]) & mine
+            i = np.nonzero(acted)[0]
+            assert len(i) == 1 and ev[i[0], Col.ACTION_TAKEN] == int(Action.USE_SITE_FIDELITY)
             nxt = _next_event(ev, i[0])
             if nxt is None:
                 continue  # the trial ended on the way
             # Informed search begins at the remembered site, with nothing in between ...
-            assert nxt[2] == KIND["search"] and nxt[3] == 1.0
-            gap = math.hypot(nxt[4] - batch.site_x[q], nxt[5] - batch.site_y[q])
+            assert nxt[Col.KIND] == KIND["search"] and nxt[Col.SEARCH_INFORMED] == 1.0
+            gap = math.hypot(nxt[Col.SEARCH_X] - batch.site_x[q], nxt[Col.SEARCH_Y] - batch.site_y[q])
             forage = traj.forage_half[b]
             if max(abs(batch.site_x[q]), abs(batch.site_y[q])) <= forage:
                 gaps.append(gap)
             else:
                 # ... unless the site (the robot's position at pickup) lies just outside the forage
                 # range: then CPFA-ARGoS's SetTarget puts the target where the robot stands, in the nest.
-                assert math.hypot(nxt[4], nxt[5]) <= preset.nest_radius + 0.2
+                assert math.hypot(nxt[Col.SEARCH_X], nxt[Col.SEARCH_Y]) <= preset.nest_radius + 0.2
     gaps = np.array(gaps)
     assert len(gaps) > 50
     # the reference controller starts its search within 0.05 m of its target
@@ -523,22 +533,22 @@ def test_p_r_one_gives_up_at_the_first_check():
     searches = {0.0: 0, 1.0: 0}
     for b in range(traj.n_trials):
         ev = traj.events[b]
-        for i in np.nonzero(ev[:, 2] == KIND["search"])[0]:
+        for i in np.nonzero(ev[:, Col.KIND] == KIND["search"])[0]:
             nxt = _next_event(ev, i)
             if nxt is None:
                 continue
-            delay = nxt[0] - ev[i, 0]
-            assert nxt[2] in (KIND["give_up"], KIND["pickup"]), LOG_KINDS[int(nxt[2])]
-            if nxt[2] == KIND["give_up"]:
-                assert nxt[3] == 0.0  # a p_r give-up, not a RETURN_FOR_INFO
-            if ev[i, 3] == 0.0:
+            delay = nxt[Col.TIME] - ev[i, Col.TIME]
+            assert nxt[Col.KIND] in (KIND["give_up"], KIND["pickup"]), LOG_KINDS[int(nxt[Col.KIND])]
+            if nxt[Col.KIND] == KIND["give_up"]:
+                assert nxt[Col.GIVE_UP_BY_DECISION] == 0.0  # a p_r give-up, not a RETURN_FOR_INFO
+            if ev[i, Col.SEARCH_INFORMED] == 0.0:
                 # Uninformed searches start on a check, and the next check, 0.5 s later, finds the robot
                 # within 0.224 m of its 0.08 m step: it gives up there, unless another robot has pushed
                 # it off its step
-                frame = int(round(ev[i, 0] / (traj.dt * traj.record_every)))
+                frame = int(round(ev[i, Col.TIME] / (traj.dt * traj.record_every)))
                 xy = traj.poses[frame, b, : traj.robots[b], :2].astype(np.float64)
-                gap = np.hypot(*(xy - xy[int(ev[i, 1])]).T)
-                gap[int(ev[i, 1])] = np.inf
+                gap = np.hypot(*(xy - xy[int(ev[i, Col.ROBOT])]).T)
+                gap[int(ev[i, Col.ROBOT])] = np.inf
                 if gap.min() > alone:
                     assert delay == pytest.approx(0.5, abs=1e-9)
                     searches[0.0] += 1

@@ -12,6 +12,7 @@ import pytest
 
 from llmforage.config import DecisionConfig, merge, paper_cell
 from llmforage.engine.codes import ALLOWED, Action, Event, RobotState
+from llmforage.engine.codes import LogColumn as Col
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.sim import Simulation
 from llmforage.engine.trajectory import LOG_KINDS
@@ -54,7 +55,7 @@ def _run(configs, seeds, policy, record_every=1):
 
 def _robot_events(traj, b, r):
     ev = traj.events[b]
-    return ev[ev[:, 1] == r]
+    return ev[ev[:, Col.ROBOT] == r]
 
 
 # --- which event a nest arrival raises -------------------------------------------------------------------
@@ -74,21 +75,21 @@ def test_nest_arrivals_raise_post_deposit_or_central_zone(vanilla):
     for b in range(traj.n_trials):
         for r in range(6):
             ev = _robot_events(traj, b, r)
-            for i in np.nonzero(ev[:, 2] == KIND["request"])[0]:
-                event = Event(int(ev[i, 3]))
-                prior = ev[:i][ev[:i, 2] != KIND["pheromone"]]
+            for i in np.nonzero(ev[:, Col.KIND] == KIND["request"])[0]:
+                event = Event(int(ev[i, Col.REQUEST_EVENT]))
+                prior = ev[:i][ev[:i, Col.KIND] != KIND["pheromone"]]
                 assert len(prior) > 0
                 if event == Event.POST_DEPOSIT_DECISION:
                     # Right after its deposit, at the same instant.
-                    assert prior[-1, 2] == KIND["deposit"] and prior[-1, 0] == ev[i, 0]
+                    assert prior[-1, Col.KIND] == KIND["deposit"] and prior[-1, Col.TIME] == ev[i, Col.TIME]
                 else:
                     assert event == Event.CENTRAL_ZONE_ARRIVAL_DECISION
-                    assert prior[-1, 2] == KIND["give_up"]
-                assert np.hypot(ev[i, 4], ev[i, 5]) <= traj.nest_radius + 1e-9
+                    assert prior[-1, Col.KIND] == KIND["give_up"]
+                assert np.hypot(ev[i, Col.REQUEST_X], ev[i, Col.REQUEST_Y]) <= traj.nest_radius + 1e-9
                 counts[event] += 1
             # Every deposit and every give-up (that got home in time) leads to its request.
-            n_dep = int((ev[:, 2] == KIND["deposit"]).sum())
-            n_post = int(((ev[:, 2] == KIND["request"]) & (ev[:, 3] == 0)).sum())
+            n_dep = int((ev[:, Col.KIND] == KIND["deposit"]).sum())
+            n_post = int(((ev[:, Col.KIND] == KIND["request"]) & (ev[:, Col.REQUEST_EVENT] == 0)).sum())
             assert n_post == n_dep
     assert counts[Event.POST_DEPOSIT_DECISION] > 100 and counts[Event.CENTRAL_ZONE_ARRIVAL_DECISION] > 20
     assert sum(r.requests for r in sim.results()) == sum(counts.values())
@@ -139,7 +140,7 @@ def test_starvation_comes_at_t_s_then_every_t_q(starvation_run):
     # p_r is off: not one p_r give-up although p_r = 1.
     for b in range(traj.n_trials):
         give_ups = traj.events_of(b, "give_up")
-        assert not np.any(give_ups[:, 3] == 0.0)
+        assert not np.any(give_ups[:, Col.GIVE_UP_BY_DECISION] == 0.0)
 
 
 def _starvation_gaps(policy) -> list[float]:
@@ -172,13 +173,16 @@ def test_return_for_info_sends_the_robot_home_without_fidelity():
     returns = 0
     for b in range(traj.n_trials):
         ev = traj.events[b]
-        for i in np.nonzero((ev[:, 2] == KIND["action"]) & (ev[:, 3] == int(Action.RETURN_FOR_INFO)))[0]:
-            r = ev[i, 1]
-            later = ev[i + 1 :][ev[i + 1 :, 1] == r]
-            assert later[0, 2] == KIND["give_up"] and later[0, 3] == 1.0
+        acts = ev[:, Col.KIND] == KIND["action"]
+        returned = acts & (ev[:, Col.ACTION_TAKEN] == int(Action.RETURN_FOR_INFO))
+        for i in np.nonzero(returned)[0]:
+            r = ev[i, Col.ROBOT]
+            later = ev[i + 1 :][ev[i + 1 :, Col.ROBOT] == r]
+            assert later[0, Col.KIND] == KIND["give_up"] and later[0, Col.GIVE_UP_BY_DECISION] == 1.0
             if len(later) > 1:
                 nxt = later[1]
-                assert nxt[2] == KIND["request"] and nxt[3] == int(Event.CENTRAL_ZONE_ARRIVAL_DECISION)
+                assert nxt[Col.KIND] == KIND["request"]
+                assert nxt[Col.REQUEST_EVENT] == int(Event.CENTRAL_ZONE_ARRIVAL_DECISION)
             returns += 1
     assert returns > 10
     # Every starvation request was the first of its search (the robot went home each time).
@@ -250,15 +254,15 @@ def test_infeasible_follow_pheromone_degrades_to_uninformed_and_is_counted():
     for batch, q in policy.rows():
         b, r, t = int(batch.trial[q]), int(batch.robot[q]), float(batch.time[q])
         ev = _robot_events(traj, b, r)
-        i = np.nonzero((ev[:, 2] == KIND["action"]) & np.isclose(ev[:, 0], t))[0][0]
+        i = np.nonzero((ev[:, Col.KIND] == KIND["action"]) & np.isclose(ev[:, Col.TIME], t))[0][0]
         nxt = ev[i + 1] if i + 1 < len(ev) else None
         if batch.pheromone_count[q] == 0:
             expected[b] += 1
             # Uninformed: no informed search follows (only a p_s search, or nothing yet).
-            assert nxt is None or not (nxt[2] == KIND["search"] and nxt[3] == 1.0)
+            assert nxt is None or not (nxt[Col.KIND] == KIND["search"] and nxt[Col.SEARCH_INFORMED] == 1.0)
             degraded += 1
         elif nxt is not None:
-            assert nxt[2] == KIND["search"] and nxt[3] == 1.0
+            assert nxt[Col.KIND] == KIND["search"] and nxt[Col.SEARCH_INFORMED] == 1.0
             informed += 1
     assert [r.infeasible for r in sim.results()] == expected
     assert degraded > 5 and informed > 20
@@ -318,8 +322,8 @@ def test_latency_keeps_the_robot_still(latency):
         assert np.all(traj.robot_state[start:end, b, r] == int(RobotState.WAITING))
         # Acting at the first tick at or after the release, then moving on.
         ev = _robot_events(traj, b, r)
-        act = ev[(ev[:, 2] == KIND["action"]) & (ev[:, 0] > t - 1e-9)][0]
-        assert t + latency - 1e-9 <= act[0] < t + latency + dt
+        act = ev[(ev[:, Col.KIND] == KIND["action"]) & (ev[:, Col.TIME] > t - 1e-9)][0]
+        assert t + latency - 1e-9 <= act[Col.TIME] < t + latency + dt
         assert traj.robot_state[end + 1, b, r] != int(RobotState.WAITING)
         checked += 1
     assert checked > 30

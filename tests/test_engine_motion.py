@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from llmforage.config import ROBOT_PRESETS, footbot_example, merge, paper_cell
+from llmforage.engine.codes import LogColumn as Col
 from llmforage.engine.codes import RobotState
 from llmforage.engine.sim import Simulation
 from llmforage.engine.trajectory import LOG_KINDS
@@ -348,10 +349,10 @@ def test_pickups_within_pickup_radius_with_the_spec_density(run):
     for b in range(traj.n_trials):
         items = traj.items[b]
         alive = np.ones(len(items), dtype=bool)
-        for t, r, kind, a, bb, _c, _d in traj.events[b]:
-            if kind != kinds["pickup"]:
+        for row in traj.events[b]:
+            if row[Col.KIND] != kinds["pickup"]:
                 continue
-            item, r = int(a), int(r)
+            t, r, item = row[Col.TIME], int(row[Col.ROBOT]), int(row[Col.PICKUP_ITEM])
             assert alive[item], "an item was picked up twice"
             alive[item] = False
             frame = int(round(t / traj.dt))
@@ -360,9 +361,9 @@ def test_pickups_within_pickup_radius_with_the_spec_density(run):
             assert np.hypot(*(items[item] - pos)) <= preset.pickup_radius + F32_EPS
             dist = np.hypot(*(items[alive] - pos).T)
             near = dist < preset.density_radius if reference else dist <= preset.density_radius
-            assert int(bb) == 1 + int(near.sum())
+            assert int(row[Col.PICKUP_DENSITY]) == 1 + int(near.sum())
             dep = traj.events_of(b, "deposit")
-            deposited_at_once = np.any(np.isclose(dep[:, 0], t + traj.dt) & (dep[:, 1] == r))
+            deposited_at_once = np.any(np.isclose(dep[:, Col.TIME], t + traj.dt) & (dep[:, Col.ROBOT] == r))
             if frame + 1 < traj.carrying.shape[0]:
                 assert traj.carrying[frame, b, r] == 1
                 assert traj.carrying[frame + 1, b, r] == 1 or deposited_at_once
@@ -375,13 +376,13 @@ def test_deposits_inside_the_nest(run):
     preset = configs[0].preset
     for b in range(traj.n_trials):
         dep = traj.events_of(b, "deposit")
-        assert np.array_equal(dep[:, 3], np.arange(1, len(dep) + 1))
-        for t, r, *_ in dep:
+        assert np.array_equal(dep[:, Col.DEPOSIT_TOTAL], np.arange(1, len(dep) + 1))
+        for t, r in dep[:, [Col.TIME, Col.ROBOT]]:
             frame = int(round(t / traj.dt))
             x, y = traj.poses[frame, b, int(r), :2].astype(np.float64)
             assert math.hypot(x, y) <= preset.nest_radius + F32_EPS
             # Carried into the nest, or (an item near the nest edge) picked up in this very tick.
             picks = traj.events_of(b, "pickup")
-            picked_at_once = np.any(np.isclose(picks[:, 0], t - traj.dt) & (picks[:, 1] == r))
+            picked_at_once = np.any(np.isclose(picks[:, Col.TIME], t - traj.dt) & (picks[:, Col.ROBOT] == r))
             assert traj.carrying[frame - 1, b, int(r)] == 1 or picked_at_once
             assert traj.carrying[frame, b, int(r)] == 0

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from llmforage.config import footbot_example, merge
+from llmforage.engine.codes import LogColumn, LogKind
 from llmforage.engine.nest import DISTANCE_BANDS, DISTANCE_EDGES_M, QUEUE_RADIUS_M
 from llmforage.engine.sim import Simulation
-from llmforage.engine.state import LOG_DEPOSIT
 from llmforage.policies.cpfa import CPFAPolicy
 
 
@@ -62,7 +62,8 @@ def test_the_throughput_is_that_of_the_deposit_events(recorded):
     rates = []
     for b, result in enumerate(sim.results()):
         events = sim.ev[b, : sim.ev_n[b]]
-        ticks = np.round(events[events[:, 2] == LOG_DEPOSIT, 0] / sim.dt).astype(int)
+        deposits = events[events[:, LogColumn.KIND] == LogKind.DEPOSIT, LogColumn.TIME]
+        ticks = np.round(deposits / sim.dt).astype(int)
         width = round(result.nest["deposit_bin_s"] / sim.dt)
         bins = -(-sim.n_ticks // width)
         expected = np.bincount(np.minimum(ticks // width, bins - 1), minlength=bins)

@@ -25,7 +25,7 @@ from llmforage.config import (
 )
 from llmforage.engine import sim as sim_module
 from llmforage.engine.bodies import _gather
-from llmforage.engine.codes import ALLOWED, Event
+from llmforage.engine.codes import ALLOWED, Event, LogColumn
 from llmforage.engine.neighbours import build, table_mask
 from llmforage.engine.requests import Actions, DecisionBatch
 from llmforage.engine.sim import INTRA_MIN_ROBOTS, PARALLEL_MIN_TRIALS, Simulation, kernel_choice
@@ -205,7 +205,7 @@ def test_the_parallel_logic_is_the_serial_logic(cfg, policy, monkeypatch):
     kernel's, on 1 and on 2 threads."""
     assert cfg.trial.robots >= INTRA_MIN_ROBOTS
     ref, ref_res = _final(cfg, policy(), 1, "serial", monkeypatch)
-    kinds = {k: int((ref["events"][:, 2] == i).sum()) for i, k in enumerate(LOG_KINDS)}
+    kinds = {k: int((ref["events"][:, LogColumn.KIND] == i).sum()) for i, k in enumerate(LOG_KINDS)}
     assert min(kinds.values()) >= 5, kinds  # every kind of logged step, several times (give-ups rarest)
     assert ref_res[0].deposited >= 10 and ref_res[0].requests >= 20
     if cfg.decisions.starvation:  # starvation requests, answered by continuing or going home

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from llmforage.config import ArenaConfig, CPFAParams, ResourceConfig, SimConfig, TrialConfig, merge
-from llmforage.engine.codes import RobotState
+from llmforage.engine.codes import LogColumn, RobotState
 from llmforage.engine.motion_reference import forward_duration, turn_duration
 from llmforage.engine.sim import Simulation
 from llmforage.engine.trajectory import LOG_KINDS
@@ -231,8 +231,9 @@ def test_both_robots_react_in_a_head_on_encounter():
             # ... then on to the target, where each starts its informed search
             for r, x in ((0, 2.0), (1, -2.0)):
                 search = traj.events_of(0, "search")
-                mine = search[search[:, 1] == r]
-                assert len(mine) == 1 and math.hypot(mine[0, 4] - x, mine[0, 5]) < 0.05
+                mine = search[search[:, LogColumn.ROBOT] == r]
+                start = mine[0, LogColumn.SEARCH_X] - x, mine[0, LogColumn.SEARCH_Y]
+                assert len(mine) == 1 and math.hypot(*start) < 0.05
 
 
 def test_a_target_outside_the_forage_range_becomes_a_right_turn_in_place():

@@ -6,9 +6,10 @@ weights need no per-frame storage: a pheromone's weight is a function of its lay
 the engine used (engine.pheromones.weight), and it is gone at weight <= threshold, so ``pheromones_at``
 reconstructs the list exactly from the laying events.
 
-Event rows are (time, robot, kind, a, b, c, d); per kind: pickup (item, density, site x, site y), deposit
-(trial total, x, y), pheromone (x, y, decay stamp), request (event, x, y), action (action, event, slot),
-give_up (by decision, x, y), search (informed, x, y).
+Event rows are (time, robot, kind, a, b, c, d), read by column name (engine.codes.LogColumn: ``TIME``,
+``ROBOT``, ``KIND``, and the payload a-d by kind): pickup (item, density, site x, site y), deposit (trial
+total, x, y), pheromone (x, y, decay stamp), request (event, x, y), action (action, event, slot), give_up
+(by decision, x, y), search (informed, x, y).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from llmforage.engine.codes import LogKind
+from llmforage.engine.codes import LogColumn, LogKind
 
 #: Event kinds by their code (engine.codes.LogKind).
 LOG_KINDS = tuple(k.name.lower() for k in LogKind)
@@ -38,7 +39,7 @@ class Trajectory:
     remaining: np.ndarray  # (F, B) int32
     robots: np.ndarray  # (B,) robots per trial
     items: list[np.ndarray]  # per trial (N_b, 2)
-    events: list[np.ndarray]  # per trial (E_b, 6)
+    events: list[np.ndarray]  # per trial (E_b, 7): columns codes.LogColumn
     arena_size: np.ndarray
     forage_half: np.ndarray
     nest_radius: float
@@ -60,7 +61,7 @@ class Trajectory:
 
     def events_of(self, trial: int, kind: str) -> np.ndarray:
         ev = self.events[trial]
-        return ev[ev[:, 2] == LOG_KINDS.index(kind)]
+        return ev[ev[:, LogColumn.KIND] == LOG_KINDS.index(kind)]
 
     def carried(self) -> np.ndarray:
         """(F, B) resources held by robots at each frame."""
@@ -70,7 +71,7 @@ class Trajectory:
         """Boolean mask over the trial's items: still in the arena at time t."""
         alive = np.ones(len(self.items[trial]), dtype=bool)
         picks = self.events_of(trial, "pickup")
-        alive[picks[picks[:, 0] <= t + 1e-9, 3].astype(np.int64)] = False
+        alive[picks[picks[:, LogColumn.TIME] <= t + 1e-9, LogColumn.PICKUP_ITEM].astype(np.int64)] = False
         return alive
 
     def pheromones_at(self, trial: int, t: float) -> np.ndarray:
@@ -78,18 +79,22 @@ class Trajectory:
         laid = self.events_of(trial, "pheromone")
         # The engine keeps at most `capacity` pheromones, replacing the oldest (= weakest) one when full,
         # so the list at time t is among the last `capacity` laid.
-        laid = laid[laid[:, 0] <= t + 1e-9][-self.pheromone_capacity :]
+        laid = laid[laid[:, LogColumn.TIME] <= t + 1e-9][-self.pheromone_capacity :]
         w = self.pheromone_weight(trial, laid, t)
         keep = w > self.pheromone_threshold
-        return np.stack([laid[keep, 3], laid[keep, 4], w[keep]], axis=1) if keep.any() else np.zeros((0, 3))
+        if not keep.any():
+            return np.zeros((0, 3))
+        x, y = laid[keep, LogColumn.PHEROMONE_X], laid[keep, LogColumn.PHEROMONE_Y]
+        return np.stack([x, y, w[keep]], axis=1)
 
     def pheromone_weight(self, trial: int, laid: np.ndarray, t: float) -> np.ndarray:
         """Weights at time t of pheromone-laying event rows (engine.pheromones.weight, vectorised)."""
         lam = self.lambda_d[trial]
         if self.pheromone_clock == 0:
-            return np.exp(-lam * (t - laid[:, 0]))
+            return np.exp(-lam * (t - laid[:, LogColumn.TIME]))
         updated = np.floor(t / PHEROMONE_UPDATE_S + 1e-9) * PHEROMONE_UPDATE_S
-        return np.where(updated <= laid[:, 0] + 1e-9, 1.0, np.exp(-lam * (updated - laid[:, 5])))
+        stamp = laid[:, LogColumn.PHEROMONE_STAMP]
+        return np.where(updated <= laid[:, LogColumn.TIME] + 1e-9, 1.0, np.exp(-lam * (updated - stamp)))
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from llmforage.config import SimConfig
+from llmforage.engine.codes import LogColumn, LogKind
 from llmforage.engine.profile import trial_profile
 from llmforage.engine.sim import Simulation
-from llmforage.engine.state import LOG_DEPOSIT
 from llmforage.experiments.runner import prepare_config
 
 #: Deposit times are stored to this resolution (s): the report's curves and times-to-x % need no finer.
@@ -103,7 +103,7 @@ def _trial_row(sim: Simulation, b: int, seconds: float) -> dict[str, Any]:
     cfg = sim.configs[b]
     result = sim.results()[b]
     events = sim.ev[b, : min(int(sim.ev_n[b]), sim.ev.shape[1])]
-    times = events[events[:, 2] == LOG_DEPOSIT, 0]
+    times = events[events[:, LogColumn.KIND] == LogKind.DEPOSIT, LogColumn.TIME]
     n = cfg.trial.robots
     return {
         "seed": result.seed,

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from llmforage.decisions.record import DecisionRecord
-from llmforage.engine.codes import Action, Event
+from llmforage.engine.codes import Action, Event, LogColumn
 from llmforage.engine.trajectory import Trajectory
 
 EVENT_LABELS: dict[str, str] = {
@@ -88,20 +88,20 @@ def recorded_decisions(traj: Trajectory, trial: int) -> list[PlacedDecision]:
     requests = traj.events_of(trial, "request")
     actions = traj.events_of(trial, "action")
     placed = []
-    for robot in np.unique(requests[:, 1]).astype(int).tolist():
-        asked = requests[requests[:, 1] == robot]
-        done = actions[actions[:, 1] == robot]
+    for robot in np.unique(requests[:, LogColumn.ROBOT]).astype(int).tolist():
+        asked = requests[requests[:, LogColumn.ROBOT] == robot]
+        done = actions[actions[:, LogColumn.ROBOT] == robot]
         for i, row in enumerate(asked):
             act = done[i] if i < len(done) else None
             placed.append(
                 PlacedDecision(
-                    time=float(row[0]),
+                    time=float(row[LogColumn.TIME]),
                     robot=robot,
-                    event=Event(int(row[3])).name,
-                    x=float(row[4]),
-                    y=float(row[5]),
-                    acted=None if act is None else float(act[0]),
-                    action=None if act is None else Action(int(act[3])).name,
+                    event=Event(int(row[LogColumn.REQUEST_EVENT])).name,
+                    x=float(row[LogColumn.REQUEST_X]),
+                    y=float(row[LogColumn.REQUEST_Y]),
+                    acted=None if act is None else float(act[LogColumn.TIME]),
+                    action=None if act is None else Action(int(act[LogColumn.ACTION_TAKEN])).name,
                 )
             )
     placed.sort(key=lambda d: (d.time, d.robot))

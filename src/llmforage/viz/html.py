@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from llmforage.engine.codes import Action, Event, RobotState
+from llmforage.engine.codes import Action, Event, LogColumn, RobotState
 from llmforage.engine.trajectory import Trajectory
 from llmforage.viz.animate import DECISION_COLOUR, DECISION_LINGER_S, FOCUS_COLOUR, frame_indices
 from llmforage.viz.decisions import EVENT_LABELS, PlacedDecision, recorded_decisions
@@ -114,7 +114,8 @@ def viewer_data(
     picks = traj.events_of(b, "pickup")
     # -1 = never picked up; an item is drawn while its pickup time is later than the frame's time.
     picked = np.full(len(items), -1.0)
-    for t, idx in zip(picks[:, 0], picks[:, 3].astype(np.int64), strict=True):
+    picked_items = picks[:, LogColumn.PICKUP_ITEM].astype(np.int64)
+    for t, idx in zip(picks[:, LogColumn.TIME], picked_items, strict=True):
         if picked[idx] < 0 or t < picked[idx]:
             picked[idx] = t
     drops = traj.events_of(b, "deposit")
@@ -144,16 +145,16 @@ def viewer_data(
         "items": _mm(items),
         "picked": np.round(picked, 3).tolist(),
         "trips": {
-            "pickup_t": _seconds(picks[:, 0]),
-            "pickup_robot": picks[:, 1].astype(int).tolist(),
-            "pickup_item": picks[:, 3].astype(int).tolist(),
-            "deposit_t": _seconds(drops[:, 0]),
-            "deposit_robot": drops[:, 1].astype(int).tolist(),
+            "pickup_t": _seconds(picks[:, LogColumn.TIME]),
+            "pickup_robot": picks[:, LogColumn.ROBOT].astype(int).tolist(),
+            "pickup_item": picks[:, LogColumn.PICKUP_ITEM].astype(int).tolist(),
+            "deposit_t": _seconds(drops[:, LogColumn.TIME]),
+            "deposit_robot": drops[:, LogColumn.ROBOT].astype(int).tolist(),
         },
         "pheromones": {
-            "t": np.round(laid[:, 0], 3).tolist(),
-            "x": _mm(laid[:, 3]),
-            "y": _mm(laid[:, 4]),
+            "t": np.round(laid[:, LogColumn.TIME], 3).tolist(),
+            "x": _mm(laid[:, LogColumn.PHEROMONE_X]),
+            "y": _mm(laid[:, LogColumn.PHEROMONE_Y]),
             "lambda_d": float(traj.lambda_d[b]),
             "threshold": float(traj.pheromone_threshold),
         },

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from llmforage.engine.codes import LogColumn
 from llmforage.engine.trajectory import Trajectory
 from llmforage.viz.animate import FOCUS_COLOUR, TrialScene, trial_title
 from llmforage.viz.decisions import PlacedDecision, action_label, event_label, one_line, recorded_decisions
@@ -47,15 +48,15 @@ CAPTION_CHARS = 52
 def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecision]) -> list[Moment] | None:
     picks = traj.events_of(trial, "pickup")
     drops = traj.events_of(trial, "deposit")
-    picks = picks[picks[:, 1] == robot]
-    drops = drops[drops[:, 1] == robot]
+    picks = picks[picks[:, LogColumn.ROBOT] == robot]
+    drops = drops[drops[:, LogColumn.ROBOT] == robot]
     mine = [d for d in decisions if d.robot == robot]
     for pick in picks:
-        later_drops = drops[drops[:, 0] >= pick[0]]
+        later_drops = drops[drops[:, LogColumn.TIME] >= pick[LogColumn.TIME]]
         if not len(later_drops):
             return None
         drop = later_drops[0]
-        after = [d for d in mine if d.time >= drop[0] - 1e-9]
+        after = [d for d in mine if d.time >= drop[LogColumn.TIME] - 1e-9]
         if not after:
             continue
         decision = after[0]
@@ -73,18 +74,20 @@ def _trip(traj: Trajectory, trial: int, robot: int, decisions: list[PlacedDecisi
             lines += textwrap.wrap(f'"{one_line(decision.rationale, 2 * CAPTION_CHARS - 6)}"', CAPTION_CHARS)[
                 :2
             ]
+        picked, item = float(pick[LogColumn.TIME]), int(pick[LogColumn.PICKUP_ITEM])
+        dropped, total = float(drop[LogColumn.TIME]), int(drop[LogColumn.DEPOSIT_TOTAL])
         return [
             Moment(
                 "pickup",
-                float(pick[0]),
-                float(pick[0]),
-                f"pickup · t = {pick[0]:.1f} s\nrobot {robot} picks up resource {int(pick[3])}",
+                picked,
+                picked,
+                f"pickup · t = {picked:.1f} s\nrobot {robot} picks up resource {item}",
             ),
             Moment(
                 "deposit",
-                float(drop[0]),
-                float(drop[0]),
-                f"deposit · t = {drop[0]:.1f} s\nrobot {robot} delivers it (trial total {int(drop[3])})",
+                dropped,
+                dropped,
+                f"deposit · t = {dropped:.1f} s\nrobot {robot} delivers it (trial total {total})",
             ),
             Moment("decision", decision.time, min(shown, end), "\n".join(lines), decision),
         ]
