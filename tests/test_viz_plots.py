@@ -11,8 +11,9 @@ from matplotlib.colors import to_rgb
 from PIL import Image
 
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
-from llmforage.viz.plots import boxplot_comparison, format_table, policy_totals, summary_table
-from llmforage.viz.scene import order_policies, policy_colours
+from llmforage.experiments.summary import order_policies, policy_totals, summary_table
+from llmforage.viz.plots import boxplot_comparison, format_table
+from llmforage.viz.scene import policy_colours
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 BLUE, ORANGE, GREEN = "#1f77b4", "#ff7f0e", "#2ca02c"

@@ -1,13 +1,13 @@
-"""The paper's comparison figure and tables.
+"""The paper's comparison figure, and the summary table as text.
 
-``boxplot_comparison`` mirrors the paper's ``fig:boxplot`` (spec/llm-foraging.md "Figure"): resources
-deposited per trial, one panel per distribution (clustered, powerlaw, random), boxes grouped by team size
-(4, 6, 8, 10) with one sub-position per arena (6×6, 8×8, 10×10 m) holding one box per policy; LLM-Foraging
-blue, GA-CPFA orange, rules green.  A single configuration (the demo) gets a plain box plot per policy.
+``boxplot_comparison`` mirrors the paper's ``fig:boxplot`` (docs/llm-foraging.md, "Experiment protocol"):
+resources deposited per trial, one panel per distribution (clustered, powerlaw, random), boxes grouped by team
+size (4, 6, 8, 10) with one sub-position per arena (6×6, 8×8, 10×10 m) holding one box per policy;
+LLM-Foraging blue, GA-CPFA orange, rules green.  A single configuration (the demo) gets a plain box plot per
+policy.
 
-``summary_table`` gives the numbers behind the paper's Sec. 6 text: per configuration and policy the mean,
-sd, n, gain and relative improvement over a baseline, and wins; ``policy_totals`` the headline figures
-(cells won, mean per-cell relative improvement, mean absolute gain, overall and per distribution).
+``format_table`` prints ``experiments.summary.summary_table`` (the numbers behind the paper's Sec. 6 text)
+and its ``policy_totals`` as plain text, markdown or a rich table.
 
 Input rows are tidy dicts, one per trial: ``policy``, ``distribution``, ``robots``, ``arena``, ``deposited``.
 """
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import io
 import math
-import statistics
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -24,22 +23,16 @@ from typing import Any
 import numpy as np
 from matplotlib.patches import Patch
 
-from llmforage.config.models import DISTRIBUTIONS
-from llmforage.viz.scene import new_figure, order_policies, policy_colours, save_png
-
-ROW_KEYS = ("policy", "distribution", "robots", "arena", "deposited")
-Cell = tuple[str, Any, Any]  # distribution, robots, arena
-
-
-def _sort_key(value: Any) -> tuple:
-    try:
-        return (0, float(value), "")
-    except (TypeError, ValueError):
-        return (1, 0.0, str(value))
-
-
-def _dist_key(name: str) -> tuple:
-    return (DISTRIBUTIONS.index(name) if name in DISTRIBUTIONS else len(DISTRIBUTIONS), name)
+from llmforage.experiments.summary import (
+    Cell,
+    check_rows,
+    distribution_key,
+    grouped,
+    policies_of,
+    policy_totals,
+    sort_key,
+)
+from llmforage.viz.scene import new_figure, policy_colours, save_png
 
 
 def _arena_text(arena: Any) -> str:
@@ -48,44 +41,6 @@ def _arena_text(arena: Any) -> str:
     except (TypeError, ValueError):
         return str(arena)
     return f"{a:g}×{a:g}"
-
-
-def _check_rows(rows: Iterable[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    rows = list(rows)
-    if not rows:
-        raise ValueError("no rows: expected one dict per trial with keys " + ", ".join(ROW_KEYS))
-    for i, row in enumerate(rows):
-        missing = [k for k in ROW_KEYS if k not in row]
-        if missing:
-            raise ValueError(f"row {i} lacks {', '.join(missing)} (has {', '.join(sorted(row))})")
-    return rows
-
-
-def _normal(value: Any) -> Any:
-    """Group 6, 6.0 and "6" together; leave non-numbers alone."""
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        return value
-    return int(f) if f.is_integer() else f
-
-
-def _grouped(rows: list[Mapping[str, Any]]) -> dict[Cell, dict[str, list[float]]]:
-    cells: dict[Cell, dict[str, list[float]]] = {}
-    for row in rows:
-        cell = (str(row["distribution"]), _normal(row["robots"]), _normal(row["arena"]))
-        cells.setdefault(cell, {}).setdefault(str(row["policy"]), []).append(float(row["deposited"]))
-    return cells
-
-
-def _policies(rows: list[Mapping[str, Any]], policies: list[str] | None) -> list[str]:
-    present = order_policies([str(r["policy"]) for r in rows])
-    if policies is None:
-        return present
-    unknown = [p for p in policies if p not in present]
-    if unknown:
-        raise ValueError(f"policies {unknown} have no rows; present: {present}")
-    return list(policies)
 
 
 # --- figure ----------------------------------------------------------------------------------------
@@ -146,9 +101,9 @@ def _single_cell(
 
 
 def _grid(cells, policies, colours, labels, title, dpi) -> object:
-    dists = sorted({c[0] for c in cells}, key=_dist_key)
-    teams = sorted({c[1] for c in cells}, key=_sort_key)
-    arenas = sorted({c[2] for c in cells}, key=_sort_key)
+    dists = sorted({c[0] for c in cells}, key=distribution_key)
+    teams = sorted({c[1] for c in cells}, key=sort_key)
+    arenas = sorted({c[2] for c in cells}, key=sort_key)
     n_pol, n_ar = len(policies), len(arenas)
     group_width = n_ar + 0.6  # 0.6 of a sub-position between team-size groups
     width = 0.8 / n_pol
@@ -205,11 +160,11 @@ def boxplot_comparison(
     ``policies`` fixes which policies appear and their order (default: LLM first, then the GA baseline, rules,
     the rest); ``colours`` and ``labels`` override a policy's colour or legend text.
     """
-    rows = _check_rows(rows)
-    policies = _policies(rows, policies)
+    rows = check_rows(rows)
+    policies = policies_of(rows, policies)
     cols = policy_colours(policies, colours)
     labels = dict(labels or {})
-    cells = _grouped(rows)
+    cells = grouped(rows)
     if len(cells) == 1:
         ((cell, by_policy),) = cells.items()
         fig = _single_cell(cell, by_policy, policies, cols, labels, title, dpi)
@@ -219,95 +174,6 @@ def boxplot_comparison(
 
 
 # --- tables ----------------------------------------------------------------------------------------
-
-_BASELINE_GUESSES = ("ga-cpfa", "ga_cpfa", "gacpfa", "GA-CPFA", "cpfa")
-
-
-def _baseline(policies: list[str], baseline: str | None) -> str | None:
-    if baseline is not None:
-        if baseline not in policies:
-            raise ValueError(f"baseline = {baseline!r} has no rows; policies: {policies}")
-        return baseline
-    for guess in _BASELINE_GUESSES:
-        if guess in policies:
-            return guess
-    return None
-
-
-def summary_table(rows: Iterable[Mapping[str, Any]], baseline: str | None = None) -> list[dict[str, Any]]:
-    """One dict per configuration and policy, in the paper's order (distribution, team size, arena).
-
-    Keys: distribution, robots, arena, policy, n, mean, sd (sample, 0 for one trial), median, min, max,
-    baseline, gain (mean - baseline mean), rel_improvement (gain / baseline mean; None where the baseline
-    has no rows in the cell or deposited nothing), beats_baseline (None for the baseline itself), and wins:
-    how many of the other policies in the cell this one beats on the mean.  ``baseline`` defaults to a
-    GA-CPFA/cpfa policy when one is present (else no gains are computed).
-    """
-    rows = _check_rows(rows)
-    policies = _policies(rows, None)
-    base = _baseline(policies, baseline)
-    cells = _grouped(rows)
-    out: list[dict[str, Any]] = []
-    for cell in sorted(cells, key=lambda c: (_dist_key(c[0]), _sort_key(c[1]), _sort_key(c[2]))):
-        by_policy = cells[cell]
-        means = {p: statistics.fmean(v) for p, v in by_policy.items()}
-        base_mean = means.get(base) if base is not None else None
-        for policy in policies:
-            values = by_policy.get(policy)
-            if not values:
-                continue
-            mean = means[policy]
-            gain = mean - base_mean if base_mean is not None else None
-            rel = gain / base_mean if gain is not None and base_mean else None
-            dist, robots, arena = cell
-            out.append(
-                {
-                    "distribution": dist,
-                    "robots": robots,
-                    "arena": arena,
-                    "policy": policy,
-                    "n": len(values),
-                    "mean": mean,
-                    "sd": statistics.stdev(values) if len(values) > 1 else 0.0,
-                    "median": statistics.median(values),
-                    "min": min(values),
-                    "max": max(values),
-                    "baseline": base,
-                    "gain": gain,
-                    "rel_improvement": rel,
-                    "beats_baseline": None if policy == base or base_mean is None else mean > base_mean,
-                    "wins": sum(1 for other, m in means.items() if other != policy and mean > m),
-                }
-            )
-    return out
-
-
-def policy_totals(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Headline numbers per non-baseline policy, over all cells (scope "all") and per distribution: cells
-    compared, wins / ties / losses against the baseline, mean per-cell relative improvement and mean gain
-    (the paper's "wins 33 of 36 cells, mean relative improvement +70%, mean absolute gain 22.9")."""
-    out: list[dict[str, Any]] = []
-    compared = [r for r in table if r["baseline"] is not None and r["policy"] != r["baseline"]]
-    for policy in order_policies([r["policy"] for r in compared]):
-        mine = [r for r in compared if r["policy"] == policy and r["gain"] is not None]
-        scopes = ["all", *sorted({r["distribution"] for r in mine}, key=_dist_key)]
-        for scope in scopes:
-            sel = [r for r in mine if scope == "all" or r["distribution"] == scope]
-            rels = [r["rel_improvement"] for r in sel if r["rel_improvement"] is not None]
-            out.append(
-                {
-                    "policy": policy,
-                    "baseline": sel[0]["baseline"] if sel else None,
-                    "scope": scope,
-                    "cells": len(sel),
-                    "wins": sum(1 for r in sel if r["gain"] > 0),
-                    "ties": sum(1 for r in sel if r["gain"] == 0),
-                    "losses": sum(1 for r in sel if r["gain"] < 0),
-                    "mean_rel_improvement": statistics.fmean(rels) if rels else None,
-                    "mean_gain": statistics.fmean(r["gain"] for r in sel) if sel else None,
-                }
-            )
-    return out
 
 
 def _pct(value: float | None) -> str:

@@ -1,6 +1,7 @@
 """A sweep's report from its results store: the paper's figure and tables, and what the paper did not show
-(issue "The paper's experiment in one command"; spec/llm-foraging.md, "Figure" and "Reported").
+(the paper's experiment in one command; docs/llm-foraging.md, "Experiment protocol").
 
+The numbers come from ``experiments.report.read_report``; this module draws them and writes them up.
 ``write_report(store, out_dir)`` writes
 
 - ``boxplot.png``: resources per trial, one panel per distribution, grouped by team size, one box per arena
@@ -9,7 +10,7 @@
 - ``cells.csv``: per cell and policy the mean, sd, gain and relative improvement over the baseline, win,
   the Mann-Whitney U test with its effect size, the bootstrap interval of the difference, the fraction of
   items collected, times to 50 % and 90 % of the items and the area under the curve, and the nest
-  measures (issue 11: deposits per minute, the queue within 1 m, avoidance near the nest);
+  measures (deposits per minute, the queue within 1 m, avoidance near the nest);
 - ``totals.csv``, ``team_size.csv`` and, for LLM policies, ``llm.csv``;
 - ``report.md``: the headline in the paper's form (cells won, mean per-cell relative improvement, mean
   absolute gain, per distribution), the team-size check, the per-cell table, LLM operations, the figures.
@@ -17,35 +18,13 @@
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 from typing import Any
 
-from llmforage.experiments import analysis
-from llmforage.experiments.store import ResultsStore
-from llmforage.viz.plots import boxplot_comparison, format_table, policy_totals, summary_table
-from llmforage.viz.scene import new_figure, order_policies, policy_colours, save_png
-
-
-def _write_csv(path: Path, rows: list[dict[str, Any]]) -> Path:
-    keys: list[str] = []
-    for row in rows:
-        keys += [k for k in row if k not in keys]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: _csv_value(row.get(k)) for k in keys})
-    return path
-
-
-def _csv_value(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return ""
-    if isinstance(value, list | dict):
-        return str(value)
-    return "" if value is None else value
+from llmforage.experiments.report import SweepReport, read_report, write_tables
+from llmforage.viz.plots import boxplot_comparison, format_table
+from llmforage.viz.scene import new_figure, policy_colours, save_png
 
 
 def _curves_figure(curves: dict, policies: list[str], colours: dict[str, str], path: Path) -> Path:
@@ -82,56 +61,28 @@ def _fmt(value: Any, digits: int = 3) -> str:
 
 def write_report(store_path: str | Path, out_dir: str | Path, baseline: str | None = None) -> dict[str, Any]:
     """Write the report files; returns their paths and the headline numbers."""
+    report = read_report(store_path, baseline)
     out = Path(out_dir)
-    with ResultsStore.open_existing(store_path) as store:
-        meta = store.meta()
-        rows = store.trial_rows()
-        failed = store.trial_rows(status="failed")
-        metrics = store.llm_metrics()
-        decisions = store.decisions() if metrics else []
-    if not rows:
-        raise ValueError(f"{store_path}: no finished trials to report")
-    baseline = baseline or meta.get("baseline")
-    policies = order_policies(sorted({r["policy"] for r in rows}))
-    if baseline not in policies:
-        raise ValueError(f"baseline {baseline!r} has no trials; policies: {policies}")
     out.mkdir(parents=True, exist_ok=True)
-    tidy = [
-        {"policy": r["policy"], "distribution": r["distribution"], "robots": r["robots"], "arena": r["arena"],
-         "deposited": r["deposited"]}
-        for r in rows
-    ]  # fmt: skip
-    table = summary_table(tidy, baseline=baseline)
-    totals = policy_totals(table)
-    measures = analysis.cell_measures(rows, baseline)
-    by_key = {(m["distribution"], m["robots"], m["arena"], m["policy"]): m for m in measures}
-    cells = []
-    for entry in table:
-        m = by_key[(entry["distribution"], entry["robots"], float(entry["arena"]), entry["policy"])]
-        row = {**entry, **{k: v for k, v in m.items() if k not in entry}}
-        if entry["policy"] == baseline:  # nothing to compare the baseline with
-            row["gain"] = row["rel_improvement"] = None
-        cells.append(row)
-    team = analysis.team_size_check(rows)
-    llm = analysis.llm_operations(metrics, decisions)
-    colours = policy_colours(policies)
+    colours = policy_colours(report.policies)
     files = {
-        "boxplot": boxplot_comparison(tidy, out / "boxplot.png", policies=policies),
-        "curves": _curves_figure(analysis.mean_curves(rows), policies, colours, out / "curves.png"),
-        "cells": _write_csv(out / "cells.csv", cells),
-        "totals": _write_csv(out / "totals.csv", totals),
-        "team_size": _write_csv(out / "team_size.csv", team),
+        "boxplot": boxplot_comparison(report.tidy, out / "boxplot.png", policies=report.policies),
+        "curves": _curves_figure(report.curves, report.policies, colours, out / "curves.png"),
+        **write_tables(report, out),
     }
-    if llm:
-        files["llm"] = _write_csv(out / "llm.csv", llm)
     files["report"] = out / "report.md"
-    files["report"].write_text(
-        _markdown(meta, rows, failed, table, totals, cells, team, llm, baseline, files)
-    )
-    return {"files": {k: str(v) for k, v in files.items()}, "totals": totals, "team_size": team, "llm": llm}
+    files["report"].write_text(_markdown(report, files))
+    return {
+        "files": {k: str(v) for k, v in files.items()},
+        "totals": report.totals,
+        "team_size": report.team,
+        "llm": report.llm,
+    }
 
 
-def _markdown(meta, rows, failed, table, totals, cells, team, llm, baseline, files) -> str:
+def _markdown(report: SweepReport, files: dict[str, Path]) -> str:
+    meta, rows, failed, baseline = report.meta, report.rows, report.failed, report.baseline
+    table, totals, cells, team, llm = report.table, report.totals, report.cells, report.team, report.llm
     trials_per = {}
     for r in rows:
         trials_per.setdefault(r["policy"], 0)

@@ -8,7 +8,6 @@ without a display and leaves matplotlib's global backend alone for whoever impor
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from matplotlib.patches import Circle, Rectangle
 from llmforage.config.models import SimConfig
 from llmforage.engine.codes import RobotState
 from llmforage.engine.trajectory import Trajectory
+from llmforage.experiments.summary import policy_family
 
 NEST_COLOUR = "#d62020"
 RESOURCE_COLOUR = "#000000"
@@ -39,27 +39,10 @@ STATE_COLOURS: dict[RobotState, str] = {
     RobotState.SURVEYING: "#e91e63",
 }
 
-# The paper's box plot: LLM-Foraging blue, GA-CPFA orange; then rules green, others from the rest of tab10.
-_POLICY_FAMILIES: tuple[tuple[frozenset[str], str], ...] = (
-    (frozenset({"llm", "llmforaging", "llmcpfa", "ours"}), "#1f77b4"),
-    (frozenset({"gacpfa", "ga", "cpfaga", "cpfa", "gatuned", "gatunedcpfa", "baseline"}), "#ff7f0e"),
-    (frozenset({"rules", "rule", "scripted", "rulescpfa"}), "#2ca02c"),
-)
+# The paper's box plot: LLM-Foraging blue, GA-CPFA orange; then rules green (one colour per family of
+# experiments.summary.POLICY_FAMILIES), others from the rest of tab10.
+_FAMILY_COLOURS: tuple[str, ...] = ("#1f77b4", "#ff7f0e", "#2ca02c")
 _OTHER_COLOURS = ("#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
-
-
-def _family(name: str) -> int:
-    key = re.sub(r"[^a-z0-9]", "", name.lower())
-    for rank, (names, _colour) in enumerate(_POLICY_FAMILIES):
-        if key in names:
-            return rank
-    return len(_POLICY_FAMILIES)
-
-
-def order_policies(names: list[str]) -> list[str]:
-    """LLM-Foraging first, then the GA baseline, then rules, then the rest in the order given."""
-    seen = list(dict.fromkeys(names))
-    return sorted(seen, key=lambda n: (_family(n), seen.index(n)))
 
 
 def policy_colours(names: list[str], overrides: dict[str, str] | None = None) -> dict[str, str]:
@@ -70,9 +53,9 @@ def policy_colours(names: list[str], overrides: dict[str, str] | None = None) ->
     for name in names:
         if name in out:
             continue
-        rank = _family(name)
-        if rank < len(_POLICY_FAMILIES) and _POLICY_FAMILIES[rank][1] not in used:
-            out[name] = _POLICY_FAMILIES[rank][1]
+        rank = policy_family(name)
+        if rank < len(_FAMILY_COLOURS) and _FAMILY_COLOURS[rank] not in used:
+            out[name] = _FAMILY_COLOURS[rank]
         else:
             spare = [c for c in _OTHER_COLOURS if c not in used] or list(_OTHER_COLOURS)
             out[name] = spare[0]
