@@ -23,10 +23,10 @@ from llmforage.tuning import (
     PAPER_GAZEBO_HOURS,
     GASettings,
     cost_comparison,
-    plot_fitness,
     run_ga,
     write_params_file,
 )
+from llmforage.viz.fitness import plot_fitness
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,13 +18,13 @@ from llmforage.tuning import (
     format_cost_comparison,
     gazebo_hours,
     paper_cells,
-    plot_fitness,
     run_ga,
     settings_gazebo_hours,
     tune_many,
     write_params_file,
 )
 from llmforage.tuning.synthetic import NoisyQuadratic
+from llmforage.viz.fitness import plot_fitness
 
 noisy_quadratic = NoisyQuadratic()
 
@@ -122,7 +122,7 @@ CELLS = [("a", {"bonus": 0.0}), ("b", {"bonus": 5.0}), ("c", {"bonus": 10.0})]
 
 def test_tune_many_serial_and_threaded_agree(tmp_path):
     settings = small(generations=3)
-    serial = tune_many(CELLS, settings, offset_factory, out_dir=tmp_path / "serial")
+    serial = tune_many(CELLS, settings, offset_factory, out_dir=tmp_path / "serial", plot=plot_fitness)
     with ThreadPoolExecutor(max_workers=3) as pool:
         threaded = tune_many(CELLS, settings, offset_factory, executor=pool, out_dir=tmp_path / "threaded")
     assert list(serial) == ["a", "b", "c"] == list(threaded)
@@ -142,7 +142,7 @@ def test_tune_many_serial_and_threaded_agree(tmp_path):
 
 def test_tune_many_resumes_finished_cells_without_evaluating(tmp_path):
     settings = small(generations=2)
-    tune_many(CELLS[:1], settings, offset_factory, out_dir=tmp_path, plot=False)
+    tune_many(CELLS[:1], settings, offset_factory, out_dir=tmp_path)
 
     def exploding_factory(config):
         def evaluate(genomes, seeds):
@@ -150,7 +150,7 @@ def test_tune_many_resumes_finished_cells_without_evaluating(tmp_path):
 
         return evaluate
 
-    paths = tune_many(CELLS[:1], settings, exploding_factory, out_dir=tmp_path, resume=True, plot=False)
+    paths = tune_many(CELLS[:1], settings, exploding_factory, out_dir=tmp_path, resume=True)
     assert paths["a"].exists()
 
 
@@ -163,7 +163,7 @@ def test_tune_many_gives_sim_config_cells_the_ga_duration(tmp_path):
 
     cells = paper_cells()[:2]
     assert cells[0][0] == "4r-6m-64-clustered" and cells[0][1].trial.duration == 1200.0
-    tune_many(cells, small(generations=1, duration=720.0), factory, out_dir=tmp_path, plot=False)
+    tune_many(cells, small(generations=1, duration=720.0), factory, out_dir=tmp_path)
     assert durations == [720.0, 720.0]
     training = tomllib.loads((tmp_path / "4r-6m-64-clustered.toml").read_text())["provenance"]["training"]
     assert training["trial"]["duration"] == 720.0 and training["arena"]["size"] == 6.0
@@ -177,7 +177,7 @@ def test_tune_many_rejects_bad_labels(tmp_path):
 
 
 def test_results_of_a_cell_equal_a_direct_run(tmp_path):
-    paths = tune_many(CELLS[:1], small(generations=3), offset_factory, out_dir=tmp_path, plot=False)
+    paths = tune_many(CELLS[:1], small(generations=3), offset_factory, out_dir=tmp_path)
     direct = run_ga(small(generations=3), offset_factory({"bonus": 0.0}))
     provenance = tomllib.loads(paths["a"].read_text())["provenance"]
     assert provenance["best_fitness_by_generation"] == direct.best_fitness_by_generation

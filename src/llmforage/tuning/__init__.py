@@ -1,8 +1,11 @@
-"""GA tuning of the 7 CPFA parameters (paper Sec. 5.1; spec/cpfa.md "GA") and its cost model (eq. 1).
+"""GA tuning of the 7 CPFA parameters (paper Sec. 5.1; docs/cpfa.md, "GA") and its cost model (eq. 1).
 
 The evaluation is injected: :func:`run_ga` takes an :data:`Evaluator` and never imports the engine;
-``llmforage.tuning.engine_eval.make_evaluator(sim_config)`` is the bridge to the engine.
+``llmforage.tuning.engine_eval.make_evaluator(sim_config)`` is the bridge to the engine.  Tuning draws
+nothing: the fitness picture is ``llmforage.viz.fitness.plot_fitness``.
 """
+
+import warnings
 
 from llmforage.tuning.cost import (
     PAPER_GAZEBO_HOURS,
@@ -22,8 +25,8 @@ from llmforage.tuning.ga import (
     generation_seeds,
     run_ga,
 )
-from llmforage.tuning.many import paper_cells, tune_cell, tune_many
-from llmforage.tuning.output import plot_fitness, write_params_file
+from llmforage.tuning.many import FitnessPlot, paper_cells, tune_cell, tune_many
+from llmforage.tuning.output import write_params_file
 from llmforage.tuning.settings import GASettings
 
 __all__ = [
@@ -33,6 +36,7 @@ __all__ = [
     "CostComparison",
     "Evaluator",
     "ExecutorEvaluator",
+    "FitnessPlot",
     "GAResult",
     "GASettings",
     "GenerationStats",
@@ -41,10 +45,24 @@ __all__ = [
     "gazebo_hours",
     "generation_seeds",
     "paper_cells",
-    "plot_fitness",
     "run_ga",
     "settings_gazebo_hours",
     "tune_cell",
     "tune_many",
     "write_params_file",
 ]
+
+
+def __getattr__(name: str):
+    # Transitional, until the command line imports the picture from viz: the one import from a higher layer
+    # (tests/test_layers.py names it), made only when this old name is asked for.
+    if name == "plot_fitness":
+        warnings.warn(
+            "llmforage.tuning.plot_fitness moved to llmforage.viz.fitness.plot_fitness",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from llmforage.viz.fitness import plot_fitness
+
+        return plot_fitness
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

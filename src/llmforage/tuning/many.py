@@ -2,7 +2,8 @@
 
 :func:`tune_many` runs the same GA settings on every cell - the same seed too, so the cells see common
 random numbers and differ only by their configuration - and writes ``<label>.toml`` (plus a checkpoint
-and ``<label>.png``) per cell under ``out_dir``.  Cells run one after another, or concurrently through a
+and, given a ``plot`` function such as ``viz.fitness.plot_fitness``, ``<label>.png``) per cell under
+``out_dir``.  Cells run one after another, or concurrently through a
 ``concurrent.futures`` executor; for a process pool the evaluator factory must be picklable (a module-level
 function such as ``llmforage.tuning.engine_eval.make_evaluator``).
 """
@@ -20,11 +21,14 @@ from pydantic import BaseModel
 from llmforage.config.loading import merge
 from llmforage.config.models import SimConfig
 from llmforage.tuning.ga import Evaluator, run_ga
-from llmforage.tuning.output import plot_fitness, write_params_file
+from llmforage.tuning.output import write_params_file
 from llmforage.tuning.settings import GASettings
 
 TrainingConfig = SimConfig | BaseModel | Mapping[str, Any]
 EvaluatorFactory = Callable[[Any], Evaluator]
+#: Draws a GA run's fitness: ``plot(result, path, title=...)`` writes a picture at ``path`` and returns it
+#: (``viz.fitness.plot_fitness``; tuning itself draws nothing).
+FitnessPlot = Callable[..., Path]
 
 _LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
@@ -43,15 +47,16 @@ def tune_cell(
     evaluator_factory: EvaluatorFactory,
     out_dir: str | Path,
     resume: bool = False,
-    plot: bool = True,
+    plot: FitnessPlot | None = None,
 ) -> Path:
-    """Tune one cell; writes ``out_dir/<label>.toml`` (and ``.png``), checkpointing to ``<label>.ckpt``."""
+    """Tune one cell; writes ``out_dir/<label>.toml`` (and, with ``plot``, ``<label>.png``), checkpointing to
+    ``<label>.ckpt``."""
     out_dir = Path(out_dir)
     config = with_duration(training_config, settings)
     result = run_ga(settings, evaluator_factory(config), checkpoint=out_dir / f"{label}.ckpt", resume=resume)
     path = write_params_file(out_dir / f"{label}.toml", result, settings, config, extra={"label": label})
-    if plot:
-        plot_fitness(result, out_dir / f"{label}.png", title=f"GA fitness, {label}")
+    if plot is not None:
+        plot(result, out_dir / f"{label}.png", title=f"GA fitness, {label}")
     return path
 
 
@@ -62,13 +67,14 @@ def tune_many(
     executor: Executor | None = None,
     out_dir: str | Path = "tuned",
     resume: bool = False,
-    plot: bool = True,
+    plot: FitnessPlot | None = None,
 ) -> dict[str, Path]:
     """Tune every ``(label, training_config)`` cell with ``settings``; returns label -> params file.
 
     ``evaluator_factory(training_config)`` builds each cell's evaluator (a SimConfig cell first gets the GA's
     trial duration).  ``resume=True`` continues cells from their checkpoints and re-runs none that finished.
-    A GA setting without a seed gets one drawn here, so every cell still shares it.
+    A GA setting without a seed gets one drawn here, so every cell still shares it.  ``plot`` draws each
+    cell's fitness (``viz.fitness.plot_fitness``; picklable for a process pool); None draws nothing.
     """
     labels = [label for label, _ in cells]
     for label in labels:

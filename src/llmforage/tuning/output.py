@@ -1,4 +1,5 @@
-"""What a GA run leaves behind (paper Sec. 5.1; issue #4): a params TOML and a fitness-by-generation plot.
+"""What a GA run leaves behind (paper Sec. 5.1): a params TOML (its fitness-by-generation picture is
+``viz.fitness.plot_fitness``'s).
 
 The TOML has a ``[params]`` table with exactly the 7 keys :func:`llmforage.config.load_params` reads, and a
 ``[provenance]`` table saying how they were obtained: training configuration, GA settings, seeds, best and
@@ -97,29 +98,4 @@ def write_params_file(
         "# CPFA parameters tuned by llmforage's GA (paper Sec. 5.1); read with llmforage.config.load_params\n"
     )
     path.write_text(header + tomli_w.dumps(document))
-    return path
-
-
-def plot_fitness(result: GAResult, path: str | Path, title: str | None = None) -> Path:
-    """Best and mean fitness per generation as a PNG; returns the path."""
-    # the Agg canvas directly: no pyplot global state, so this is safe from worker threads
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    generations = np.arange(1, result.generations_done + 1)
-    figure = Figure(figsize=(6.0, 3.8), layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.add_subplot()
-    axes.plot(generations, result.best_fitness_by_generation, marker="o", markersize=3, label="best")
-    axes.plot(generations, result.mean_fitness_by_generation, marker="s", markersize=3, label="mean")
-    axes.set_xlabel("generation")
-    axes.set_ylabel("fitness (mean resources deposited)")
-    axes.set_title(title or f"GA fitness (P={result.settings.population}, T={result.settings.trials})")
-    if result.generations_done:
-        axes.set_xlim(0.5, result.generations_done + 0.5)
-    axes.grid(alpha=0.3)
-    axes.legend()
-    figure.savefig(path, dpi=120)
     return path
