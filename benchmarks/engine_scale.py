@@ -1,4 +1,4 @@
-"""Engine scale: robot-simulated-seconds per wall-second for one big trial (issue 11, "Must show").
+"""Engine scale: robot-simulated-seconds per wall-second for one big trial, as the team grows.
 
 One trial each of 6, 60, 600 and 6,000 foot-bots at the CPFAExample density (arena 10 * sqrt(N / 6) m,
 256 * N / 6 powerlaw items, CPFAExample parameters, CPFA cascade policy, tick 0.1 s) and the 10,000-robot

@@ -1,4 +1,4 @@
-"""Engine throughput: robot-simulated-seconds per wall-second (issue: foundation, "Speed").
+"""Engine throughput: robot-simulated-seconds per wall-second (the engine's speed).
 
 Cases: one trial of 6 robots, and a batch of 100 trials x 6 robots, 1200 s each, on the paper's training
 arena (8 x 8 m, 128 powerlaw), CPFA cascade policy, tick 0.1 s unless --tick; both controllers (the

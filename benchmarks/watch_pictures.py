@@ -1,4 +1,4 @@
-"""What watching a run costs (issue: "Watch it"): render time of a ~300-picture GIF and MP4 of a 1200 s,
+"""What watching a run costs: render time of a ~300-picture GIF and MP4 of a 1200 s,
 10-robot trial with its decisions, and the size of its self-contained HTML viewer.
 
 The trial is the paper's training arena (8 x 8 m, 128 powerlaw), recorded every second, with LLM-Foraging's

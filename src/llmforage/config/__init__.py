@@ -1,4 +1,4 @@
-"""Configuration: frozen pydantic models, presets and TOML loading (design.md "config")."""
+"""Configuration: frozen pydantic models, presets and TOML loading (docs/design.md, "Configuration")."""
 
 from llmforage.config.errors import ConfigError, format_validation_error
 from llmforage.config.loading import load_params, load_sim_config, merge, validate

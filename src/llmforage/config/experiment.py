@@ -1,5 +1,5 @@
 """Experiment files: a grid of configurations, trials per cell, and the policies to compare (paper Sec. 5;
-spec/llm-foraging.md "Experiment protocol").
+docs/llm-foraging.md, "Experiment protocol").
 
     [experiment]
     name = "paper"

@@ -1,4 +1,4 @@
-"""Frozen configuration models (design.md "config"; spec/cpfa.md for every default).
+"""Frozen configuration models (docs/design.md, "Configuration"; docs/cpfa.md for every default).
 
 Every model rejects unknown keys (``extra="forbid"``) and every number has a validated range, so a typo
 or an out-of-range value fails loudly with the field's dotted name and its allowed range
@@ -52,7 +52,7 @@ class CPFAParams(Frozen):
         return cls(**{n: float(v) for n, v in zip(PARAM_NAMES, values, strict=True)})
 
 
-#: GA bounds per parameter, in PARAM_NAMES order (spec/cpfa.md).
+#: GA bounds per parameter, in PARAM_NAMES order (docs/cpfa.md, "Parameters").
 PARAM_BOUNDS: dict[str, tuple[float, float]] = {
     name: (
         float(CPFAParams.model_fields[name].metadata[0].ge),
@@ -63,7 +63,7 @@ PARAM_BOUNDS: dict[str, tuple[float, float]] = {
 
 
 class RobotPreset(Frozen):
-    """A robot body and how it moves (spec/cpfa.md "Arena, robots, motion").
+    """A robot body and how it moves (docs/cpfa.md, "Arena, robots, motion").
 
     The reference controller (docs/reference-mechanics.md) uses the speeds, sizes, step, controller period,
     turn command rate and proximity range; the ``continuous`` controller uses the speeds, sizes and its own
@@ -231,7 +231,7 @@ class ResourceConfig(Frozen):
 
 
 class DecisionConfig(Frozen):
-    """Which CPFA choices are decision points (spec/llm-foraging.md)."""
+    """Which CPFA choices are decision points (docs/llm-foraging.md, "Three decision points")."""
 
     starvation: bool = Field(False, description="fire SEARCH_STARVATION_DECISION (LLM mode); turns p_r off")
     t_s: float = Field(60.0, gt=0.0, le=1e6, description="s of unsuccessful search before the first event")

@@ -1,5 +1,6 @@
 """Named configurations: the paper's 36-cell grid, its GA training cell, the CPFAExample foot-bot setup,
-and swarms of foot-bots beyond the paper (issue 11: ``swarm-1k``, ``swarm-10k``).
+and swarms of foot-bots beyond the paper (``swarm-1k``, ``swarm-10k``: team sizes where the crowd at the
+nest decides).
 
 Paper Sec. 5: robots {4, 6, 8, 10} x arena {6, 8, 10} m (64/128/256 resources) x {clustered, powerlaw,
 random}, 1200 s trials; the GA trained on 6 robots / 128 / powerlaw / 8 x 8 m with 720 s trials.

@@ -1,7 +1,8 @@
 """Decision points of LLM-Foraging: observations, prompts, answer schema, validation, fallback, records.
 
-Implements spec/llm-foraging.md ("Three decision points", "Query and answer"). This layer imports only the
-engine's codes, request batch and CPFA cascade (design.md, "Layers"); it knows nothing of LLM transports.
+Implements docs/llm-foraging.md, "Three decision points", "Prompt", "Answer" and "Fallback". This layer
+imports only the engine's codes, request batch and CPFA cascade (docs/design.md, "Layers"); it knows
+nothing of LLM transports.
 Event and action names are exactly the enum names of :mod:`llmforage.engine.codes`, and the whitelists are
 its ``ALLOWED``.
 """

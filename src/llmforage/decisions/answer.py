@@ -1,6 +1,6 @@
 """The answer: a JSON schema per event and a validating parser (paper Sec. 4.2).
 
-spec/llm-foraging.md, "Query and answer": a model answers ``{"action": <one of allowed_actions>,
+docs/llm-foraging.md, "Answer": a model answers ``{"action": <one of allowed_actions>,
 "rationale": <short text>}``; the action is validated against the event's whitelist and the rationale is
 logged, never executed.
 

@@ -1,4 +1,4 @@
-"""Fallbacks by reason, and the infeasible-action rule (spec/llm-foraging.md, "Query and answer").
+"""Fallbacks by reason, and the infeasible-action rule (docs/llm-foraging.md, "Fallback").
 
 On timeout (30 s), transport error, parse error, or an action outside the whitelist the robot takes the
 CPFA parameter-driven choice for that event -- the cascade at the nest, the vanilla give-up odds
@@ -8,7 +8,8 @@ for that row; every fallback is counted by its reason.  A client that fails in a
 ``backend_error``, counted apart so a broken backend is not mistaken for a flaky network.
 
 An answer can also be *allowed but infeasible* (FOLLOW_PHEROMONE with no pheromone, USE_SITE_FIDELITY with no
-remembered site, spec CHOICE). The engine's ``apply`` degrades it to UNINFORMED_SEARCH; a policy only counts
+remembered site; a CHOICE of docs/llm-foraging.md, "Three decision points"). The engine's ``apply``
+degrades it to UNINFORMED_SEARCH; a policy only counts
 it, with :func:`infeasible_mask`, and returns the model's action unchanged so the record shows what the model
 really chose.
 """

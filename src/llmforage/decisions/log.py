@@ -1,4 +1,4 @@
-"""Decision logs as JSON lines: one :class:`DecisionRecord` per line (design.md, "Results").
+"""Decision logs as JSON lines: one :class:`DecisionRecord` per line (docs/design.md, "Results").
 
 A log is what :class:`llmforage.policies.replay.ReplayPolicy` reads to repeat a run at zero cost, and what
 an analysis reads to study rationales. JSON lines stream, append and diff well, and survive a killed run up

@@ -1,6 +1,6 @@
 """One robot's local state at a decision point, as the paper's prompt shows it (paper Sec. 4.2).
 
-spec/llm-foraging.md, "Query and answer": the prompt is a JSON object of the robot's *local* state only --
+docs/llm-foraging.md, "Prompt": the prompt is a JSON object of the robot's *local* state only --
 ``robot_id``, ``event_type``, ``current_state``, ``sim_time_sec``, ``position``, ``resource_density``,
 ``active_pheromone_count``, ``allowed_actions`` -- plus the elapsed time since the last pickup (the elapsed
 search time for starvation), the last pickup location and a summary of the active pheromone waypoints.
@@ -111,10 +111,10 @@ ALLOWED_NAMES: dict[Event, tuple[str, ...]] = {
     event: tuple(action.name for action in actions) for event, actions in ALLOWED.items()
 }
 
-#: Which actions a decision offers (spec/llm-foraging.md, CHOICE ``whitelist``): ``paper`` the event's
-#: whole list, as the paper does; ``feasible`` only those the robot can carry out from its local state
-#: (USE_SITE_FIDELITY needs a remembered site, FOLLOW_PHEROMONE an active pheromone), a documented
-#: deviation that keeps small models from wasting decisions on actions the engine must degrade.
+#: Which actions a decision offers (CHOICE ``whitelist``, docs/llm-foraging.md, "Three decision points"):
+#: ``paper`` the event's whole list, as the paper does; ``feasible`` only those the robot can carry out from
+#: its local state (USE_SITE_FIDELITY needs a remembered site, FOLLOW_PHEROMONE an active pheromone), a
+#: documented deviation that keeps small models from wasting decisions on actions the engine must degrade.
 WHITELISTS = ("paper", "feasible")
 
 

@@ -1,6 +1,6 @@
 """The prompt: a versioned system instruction plus the robot's observation (paper Sec. 4.2).
 
-spec/llm-foraging.md, "Query and answer": a short system instruction explains the task and the meaning of
+docs/llm-foraging.md, "Prompt": a short system instruction explains the task and the meaning of
 each action; its text is versioned and stored with every result (``SYSTEM_PROMPT_VERSION`` goes into every
 :class:`~llmforage.decisions.record.DecisionRecord`; the text of each version stays in ``SYSTEM_PROMPTS``
 so an old result can always be read against the exact words its model saw). The user message is the

@@ -1,4 +1,4 @@
-"""One row per decision, as the results store keeps it (design.md, "Results": decisions table).
+"""One row per decision, as the results store keeps it (docs/design.md, "Results": the decisions table).
 
 A :class:`DecisionRecord` holds what was asked (prompt version and user text), what came back (raw answer,
 action, rationale), whether and why the CPFA fallback was used, whether the action was infeasible, and what

@@ -14,10 +14,10 @@ Per cell and policy, from the trials the results store holds:
   policy could have (all items at t = 0);
 - the team-size check of the paper: per policy, distribution and arena, do mean deposits rise with the
   number of robots?
-- at the nest (issue 11; engine.nest, from each trial's behaviour profile): deposits per minute, robots
-  within 1 m of the nest (mean over time, and the most at once), and the fraction of the robot-time within
-  1 m with collision avoidance active and the share of all avoidance that happens there; means over the
-  trials (None for a store written before these measures existed).
+- at the nest (what a crowd does there; engine.nest, from each trial's behaviour profile): deposits per
+  minute, robots within 1 m of the nest (mean over time, and the most at once), and the fraction of the
+  robot-time within 1 m with collision avoidance active and the share of all avoidance that happens there;
+  means over the trials (None for a store written before these measures existed).
 """
 
 from __future__ import annotations

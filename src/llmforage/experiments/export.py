@@ -1,6 +1,6 @@
-"""Export a results store to Parquet, one file per table, for analysis in pandas, polars or DuckDB (design.md,
-"Results").  Columns keep the store's types; JSON fields (deposit times, profiles, metrics, cached answers)
-stay JSON text.
+"""Export a results store to Parquet, one file per table, for analysis in pandas, polars or DuckDB
+(docs/design.md, "Results").  Columns keep the store's types; JSON fields (deposit times, profiles, metrics,
+cached answers) stay JSON text.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Fidelity to the reference controller: the engine's foot-bot runs next to CPFA-ARGoS (issue "The reference
-CPFA controller"; docs/reference-mechanics.md).
+"""Fidelity to the reference controller: the engine's foot-bot runs next to CPFA-ARGoS, the reference
+CPFA controller (docs/reference-mechanics.md; its measurements: docs/data.md).
 
 Two references: the published CPFA-ARGoS deposit counts for the CPFAExample setup (6 foot-bots, 10 x 10 m,
 256 items, CPFAExample parameters) at 30 and 60 minutes, and the measured behaviour profile of that

@@ -132,7 +132,8 @@ def interruption_reason(cause: BaseException) -> str:
 
 
 def prepare_config(cfg: SimConfig, policy: object) -> SimConfig:
-    """LLM-Foraging's starvation event replaces p_r; the CPFA keeps p_r (spec/llm-foraging.md)."""
+    """LLM-Foraging's starvation event replaces p_r; the CPFA keeps p_r (docs/llm-foraging.md, "Three
+    decision points")."""
     starvation = uses_starvation(policy)
     if cfg.decisions.starvation == starvation:
         return cfg

@@ -1,4 +1,4 @@
-"""The results store: one SQLite database per experiment, in WAL mode (design.md, "Results").
+"""The results store: one SQLite database per experiment, in WAL mode (docs/design.md, "Results").
 
 Tables: ``meta`` (the experiment file's text and sha256, package and engine versions), ``cells``, ``tasks``
 (a batch of trials of one cell and policy, with its status and error), ``trials`` (one row per cell, policy

@@ -1,5 +1,5 @@
 """A sweep: every cell of an experiment's grid under every policy, on the same seed list, into one results
-store, resumable (issue "The paper's experiment in one command"; spec/llm-foraging.md, protocol).
+store, resumable: the paper's experiment in one command (docs/llm-foraging.md, "Experiment protocol").
 
     loaded = load_experiment("paper")
     summary = run_sweep(loaded, "runs/paper.sqlite", make_executor("process"))

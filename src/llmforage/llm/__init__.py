@@ -1,4 +1,4 @@
-"""LLM backends and the concurrent dispatcher (spec/llm-foraging.md, "Query and answer"; paper Sec. 5).
+"""LLM backends and the concurrent dispatcher (docs/llm-foraging.md, "Backends"; paper Sec. 5).
 
 ``create_backend("embedded" | "openai" | "openai-compatible", **options)`` builds a backend; calling a
 backend with a robot id makes that robot's own client. Heavy SDKs (openai, llama_cpp) are imported only when

@@ -1,6 +1,6 @@
 """What every LLM backend provides: per-robot clients, one request/reply shape, typed failures.
 
-spec/llm-foraging.md, "Query and answer": each robot owns its own LLM client; no messages pass between
+docs/llm-foraging.md, "Prompt": each robot owns its own LLM client; no messages pass between
 robots' LLMs and no context is shared. A :class:`Backend` is therefore a *factory* of clients: calling it
 with a robot id returns a new client object that belongs to that robot alone and keeps that robot's own
 history. Backends may share what carries no robot state (model weights, an API key), never a conversation

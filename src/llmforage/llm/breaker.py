@@ -1,8 +1,8 @@
 """The circuit breaker: a run whose calls stop getting answers stops, instead of being reported as LLM.
 
-spec/llm-foraging.md: a call that times out or fails in transport falls back to the CPFA choice, and the
-controller never stalls.  That is right for the odd failure, and wrong for a server that died: every
-decision would then be the CPFA's and the run's numbers CPFA numbers under the name LLM-Foraging.  The
+docs/llm-foraging.md, "Fallback": a call that times out or fails in transport falls back to the CPFA
+choice, and the controller never stalls.  That is right for the odd failure, and wrong for a server that died:
+every decision would then be the CPFA's and the run's numbers CPFA numbers under the name LLM-Foraging.  The
 breaker keeps the outcomes of the last ``window`` calls and opens -- raising
 :class:`~llmforage.llm.base.CircuitOpenError` -- when more than ``max_failure_rate`` of them got no answer
 from the model at all (timeout, transport, backend_error).  Answers the model did give, even unusable ones

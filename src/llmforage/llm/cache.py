@@ -1,5 +1,5 @@
-"""A cache of model answers, so a resumed or repeated LLM trial pays for each answer once (issue "The paper's
-experiment in one command", item 4).
+"""A cache of model answers, so a resumed or repeated LLM trial pays for each answer once (docs/design.md,
+"Results"; docs/llm-foraging.md, "Latency model").
 
 An answer is keyed by everything that determines it: the model and its answer-relevant settings
 (``answer_fingerprint``: the backend's ``describe()`` without what only affects speed), the prompt version,

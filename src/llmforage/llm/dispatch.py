@@ -1,8 +1,9 @@
-"""Send every pending decision of a batch at once, bounded, and resolve each one (design.md, "The one loop").
+"""Send every pending decision of a batch at once, bounded, and resolve each one (docs/design.md, "The one
+loop").
 
-spec/llm-foraging.md: a call has a 30 s budget; on timeout, transport error, parse error or an action
-outside the whitelist the robot falls back, and the controller never stalls. The dispatcher therefore turns
-*every* job into a :class:`CallOutcome` -- an action, or a :class:`FallbackReason` -- within its budget:
+docs/llm-foraging.md, "Fallback": a call has a 30 s budget; on timeout, transport error, parse error or an
+action outside the whitelist the robot falls back, and the controller never stalls. The dispatcher therefore
+turns *every* job into a :class:`CallOutcome` -- an action, or a :class:`FallbackReason` -- within its budget:
 
 - asyncio clients (``acomplete``) run concurrently under a semaphore (default 64 in flight);
 - blocking clients (``complete``, the CPU-bound embedded model) run on worker threads, at most

@@ -1,8 +1,8 @@
 """The ``openai-compatible`` backend: Chat Completions against any OpenAI-compatible server.
 
-For self-hosted models behind vLLM, SGLang, Ollama or the llama.cpp server (spec/llm-foraging.md: any model
-that returns the JSON answer can be substituted).  Servers differ in how they take structured output, so
-the answer format is a setting, ``response_format``:
+For self-hosted models behind vLLM, SGLang, Ollama or the llama.cpp server (docs/llm-foraging.md,
+"Backends": any model that returns the JSON answer can be substituted).  Servers differ in how they take
+structured output, so the answer format is a setting, ``response_format``:
 
 ``json_schema``         ``{"type": "json_schema", "json_schema": {...}}`` (OpenAI, vLLM, SGLang);
 ``json_object+schema``  ``{"type": "json_object", "schema": {...}}`` (llama.cpp's Python server, which

@@ -1,7 +1,7 @@
 """What the two OpenAI-SDK backends share: building a robot's client, and mapping SDK errors.
 
 The ``openai`` package is imported here only inside functions, so importing :mod:`llmforage.llm` never
-needs it (design.md: optional heavy backends import lazily, behind extras).
+needs it (docs/design.md, "Registries": optional heavy backends import lazily, behind extras).
 """
 
 from __future__ import annotations

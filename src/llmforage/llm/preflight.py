@@ -1,6 +1,6 @@
 """Fail loudly before the first trial: check a model's endpoint with one real decision request.
 
-spec/llm-foraging.md, "Query and answer": a call that gets no answer falls back to the CPFA choice, so a
+docs/llm-foraging.md, "Fallback": a call that gets no answer falls back to the CPFA choice, so a
 run against a dead server would quietly be a CPFA run reported as LLM-Foraging.  The preflight therefore
 asks the endpoint one decision (a synthetic POST_DEPOSIT_DECISION, the run's own prompt and answer schema)
 before anything else happens, and turns what goes wrong into one clear :class:`EndpointError`: nothing

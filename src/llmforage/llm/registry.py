@@ -1,4 +1,4 @@
-"""The LLM backend registry: one name per backend family (design.md, "One registry per plug-in family").
+"""The LLM backend registry: one name per backend family (docs/design.md, "Registries").
 
 Entries are ``"module:Class"`` paths resolved on first use, so ``import llmforage.llm`` imports neither
 ``openai`` nor ``llama_cpp``; a backend's heavy import happens when it is built. Calling

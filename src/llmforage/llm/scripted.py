@@ -3,7 +3,7 @@
 For tests, benchmarks and pictures that need a real decision log (prompts, answers, rationales) of an
 LLM-Foraging run without running a model.  It is not in the backend registry, so ``run --backend`` never
 picks it by accident; it goes into :class:`~llmforage.policies.llm.LLMPolicy` directly.  Every robot still
-gets its own client (spec/llm-foraging.md, "Query and answer").
+gets its own client (docs/llm-foraging.md, "Prompt").
 """
 
 from __future__ import annotations

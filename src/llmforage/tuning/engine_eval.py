@@ -1,8 +1,8 @@
 """The GA's evaluator backed by the batched engine: one generation (population x trials) = one batch.
 
-The GA never imports the engine (design.md, evosax style); this adapter is what the CLI and the benchmark
-inject.  Row i, column j of the result is genome i's trial with seed j: a trial's result depends only on
-(genome, seed), never on the rest of the batch (engine determinism).
+The GA never imports the engine (docs/design.md, "Style": evosax); this adapter is what the CLI and the
+benchmark inject.  Row i, column j of the result is genome i's trial with seed j: a trial's result depends
+only on (genome, seed), never on the rest of the batch (engine determinism).
 """
 
 from __future__ import annotations

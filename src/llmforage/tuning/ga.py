@@ -1,6 +1,6 @@
-"""The GA that tunes the 7 CPFA parameters (paper Sec. 5.1; spec/cpfa.md "GA"), on pymoo's ask/tell.
+"""The GA that tunes the 7 CPFA parameters (paper Sec. 5.1; docs/cpfa.md, "GA"), on pymoo's ask/tell.
 
-The evaluation is injected (design.md, evosax style): :func:`run_ga` never imports the engine.  Each
+The evaluation is injected (docs/design.md, "Style": evosax): :func:`run_ga` never imports the engine.  Each
 generation it asks pymoo for the population, hands the whole generation - a (P, 7) genome array in
 ``PARAM_NAMES`` order and the generation's T trial seeds - to the evaluator in ONE call, and gets back a
 (P, T) array of deposits.  Fitness = mean deposits over the generation's trials (maximized; pymoo minimizes

@@ -1,6 +1,7 @@
-"""pymoo operators for the CPFA GA (spec/cpfa.md "Parameters" and "GA"; paper Sec. 5.1, Table 1).
+"""pymoo operators for the CPFA GA (docs/cpfa.md, "Parameters" and "GA"; paper Sec. 5.1, Table 1).
 
-- :class:`CPFAInitialSampling`: the spec's initial draws (uniform, or exponential clipped to the bounds).
+- :class:`CPFAInitialSampling`: the initial draws of docs/cpfa.md (uniform, or exponential clipped to the
+  bounds).
 - :class:`GeneSwapCrossover`: pymoo's uniform crossover with the per-gene swap probability exposed.
 - :class:`ReflectedGaussianMutation`: per-gene Gaussian steps, sigma a fraction of each gene's upper bound,
   reflected back inside the bounds (pymoo's ``GM`` re-draws out-of-bound genes instead, which piles
@@ -28,7 +29,8 @@ from llmforage.config.models import PARAM_BOUNDS, PARAM_NAMES
 LOWER = np.array([PARAM_BOUNDS[n][0] for n in PARAM_NAMES], dtype=np.float64)
 UPPER = np.array([PARAM_BOUNDS[n][1] for n in PARAM_NAMES], dtype=np.float64)
 
-#: Initial draw per gene (spec/cpfa.md Table): ("uniform", None) over the bounds, or ("exponential", rate).
+#: Initial draw per gene (docs/cpfa.md, "Parameters"): ("uniform", None) over the bounds, or
+#: ("exponential", rate).
 INITIAL_DRAWS: dict[str, tuple[str, float | None]] = {
     "p_s": ("uniform", None),
     "p_r": ("uniform", None),
@@ -48,8 +50,8 @@ class CPFAProblem(Problem):
 
 
 class CPFAInitialSampling(Sampling):
-    """The spec's initial draws; ``first`` genomes (a warm start) replace the first rows after drawing, so
-    the random stream, and so the other genomes, are the same with or without them."""
+    """The initial draws of docs/cpfa.md, "Parameters"; ``first`` genomes (a warm start) replace the first
+    rows after drawing, so the random stream, and so the other genomes, are the same with or without them."""
 
     def __init__(self, first: np.ndarray | None = None) -> None:
         super().__init__()

@@ -1,4 +1,4 @@
-"""GA settings (paper Sec. 5.1; spec/cpfa.md "GA"): one frozen model, validated, with the paper's preset.
+"""GA settings (paper Sec. 5.1; docs/cpfa.md, "GA"): one frozen model, validated, with the paper's preset.
 
 Operator defaults follow the reference evolver (Qi Lu's ga.py / CPFA-ARGoS iAntGA): binary tournament,
 uniform crossover swapping each gene with p = 0.5, per-gene Gaussian mutation with sigma = 2% of the gene's
@@ -34,7 +34,7 @@ class GASettings(BaseModel):
     warm_start: bool = Field(
         False,
         description="put the CPFAExample reference set into the initial population (the others drawn as "
-        "the spec says); off in the paper's GA",
+        "docs/cpfa.md says); off in the paper's GA",
     )
 
     @model_validator(mode="after")

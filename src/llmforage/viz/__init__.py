@@ -1,4 +1,4 @@
-"""Pictures of recorded data (design.md layer ``viz``); nothing here drives a simulation.
+"""Pictures of recorded data (docs/design.md, "Layers": ``viz``); nothing here drives a simulation.
 
 - ``viz.layout``: the initial arena of a trial, the paper's initial-configuration figure
   (``fig:gazebo-distribution``; one panel or one per distribution).

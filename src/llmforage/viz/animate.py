@@ -4,12 +4,12 @@ the red nest, the resources still in the arena, pheromone waypoints fading with 
 coloured by CPFA state (SURVEYING included) with their heading and a black dot when carrying, a short trail,
 the clock with the deposited count, and every decision point as it happens: a ring on the robot while it
 waits for its answer and a panel with the event, the action carried out and the model's clipped rationale
-(spec/llm-foraging.md, "Three decision points").
+(docs/llm-foraging.md, "Three decision points").
 
-Everything is read from a ``Trajectory`` and a decision log (design.md: pictures never drive the
-simulation).  One set of artists is built per animation and only their offsets, colours, segments and
-texts change frame to frame; the static scene is drawn once and blitted back, and so is the decision panel
-between decisions, so a picture costs about 10 to 30 ms (``benchmarks/watch_pictures.py``).
+Everything is read from a ``Trajectory`` and a decision log (docs/design.md, "The one loop": pictures
+never drive the simulation).  One set of artists is built per animation and only their offsets, colours,
+segments and texts change frame to frame; the static scene is drawn once and blitted back, and so is the
+decision panel between decisions, so a picture costs about 10 to 30 ms (``benchmarks/watch_pictures.py``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Decisions placed where and when they happened in a recorded trial (spec/llm-foraging.md, "Three decision
+"""Decisions placed where and when they happened in a recorded trial (docs/llm-foraging.md, "Three decision
 points"; the paper's Fig. 4 shows one such decision next to a pickup and a deposit).
 
 The recording itself logs every decision point: a ``request`` row (time, robot, event, x, y) when the robot

@@ -7,8 +7,8 @@ The picture is the animation's (``viz.animate``), i.e. the paper's arena figure 
 nest, remaining resources, pheromone waypoints whose opacity is their weight, robots coloured by CPFA state
 with a black dot when carrying, a short trail, and a ring on every robot waiting for a decision.  A click on
 a robot follows it (its state, the resource it carries, its trip); the decision panel lists the decisions up
-to the current time (spec/llm-foraging.md: robot, event, prompt fields, answer, action, fallback reason,
-latency), and a click on one jumps there.
+to the current time (docs/llm-foraging.md, "Prompt": robot, event, prompt fields, answer, action, fallback
+reason, latency), and a click on one jumps there.
 
 Model text is untrusted input to this page: the JSON is inert (``<script type="application/json">`` with
 ``<``, ``>``, ``&`` and U+2028/9 written as ``\\uXXXX``), the script writes every datum with ``textContent``

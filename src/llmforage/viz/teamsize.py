@@ -1,4 +1,4 @@
-"""The team-size curve's picture (issue 11, "Must show": deposits vs robots for a fixed arena, with the nest
+"""The team-size curve's picture (deposits vs robots for a fixed arena, with the nest
 jam), drawn from the data of experiments.teamsize.team_size_curve and never re-running anything.
 
 Two panels over the team size: (a) deposits per trial, mean +- sd, and deposits per robot on a second

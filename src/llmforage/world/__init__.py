@@ -1,4 +1,5 @@
-"""The world: arenas, robot start poses, resource distributions (spec/cpfa.md)."""
+"""The world: arenas, robot start poses, resource distributions (docs/cpfa.md, "Arena, robots, motion" and
+"Resource distributions")."""
 
 from llmforage.world.layout import (
     DISTRIBUTION_REGISTRY,

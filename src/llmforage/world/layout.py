@@ -1,4 +1,4 @@
-"""Arenas, start poses and the three resource distributions (spec/cpfa.md "Resource distributions").
+"""Arenas, start poses and the three resource distributions (docs/cpfa.md, "Resource distributions").
 
 Follows the CPFA-ARGoS loop functions: items on grids at 0.15 m spacing inside clusters, every item at least
 0.10 m from every other and at least nest radius + 0.05 m from the nest centre, all inside the forage range;
@@ -51,7 +51,8 @@ class Arena:
 
 def cluster_grid(n: int) -> tuple[int, int]:
     """(columns, rows) of one clustered-distribution cluster holding n items: 16 -> 4x4, 32 -> 4x8,
-    64 -> 8x8 (spec CHOICE); in general the most square grid, filled row by row."""
+    64 -> 8x8 (a CHOICE, docs/cpfa.md, "Resource distributions"); in general the most square grid, filled
+    row by row."""
     side = math.isqrt(n)
     if side * side == n:
         return side, side
@@ -255,9 +256,10 @@ GRID_ASPECT = 4
 
 def grid_shape(robots: int) -> tuple[int, int]:
     """(along x, along y) of the start grid: a is the largest divisor of N not above sqrt(N), so the grid
-    is full (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, docs/reference-mechanics.md).
+    is full (CPFAExample: 2 x 3 for 6; CHOICE for other team sizes, docs/reference-mechanics.md,
+    "Forage range, start-up, nest").
 
-    CHOICE (issue 11): where that grid is a strip (b > 4 a: a prime N, or 2 x 499 for 998), it would
+    CHOICE (for swarms): where that grid is a strip (b > 4 a: a prime N, or 2 x 499 for 998), it would
     reach far from the nest, past the walls of any arena for a big prime team, so the grid is near-square
     instead: a = ceil(sqrt(N)) columns, b = ceil(N / a) rows, the last row partly filled (it is still
     centred as a full row would be).  Every N from 1 to 10,000 fits a square of side sqrt(N) + 1 cells."""
