@@ -1,5 +1,5 @@
 """One tick of the reference controller's bodies for a whole trial: sense, move, touch
-(docs/reference-mechanics.md "Collision avoidance", "Contacts between robots").
+(docs/reference-mechanics.md, "Collision avoidance", "Contacts between robots").
 
 The tick is cut into spans at the controller instants (the reference's 16 Hz, whatever the engine's
 tick) and at its end.  Passes over the robots, every robot's work in a pass reading the others only

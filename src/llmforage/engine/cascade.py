@@ -1,4 +1,4 @@
-"""The vanilla CPFA choices at decision points, vectorized over a DecisionBatch (spec/cpfa.md).
+"""The vanilla CPFA choices at decision points, vectorized over a DecisionBatch (docs/cpfa.md, "Next trip").
 
 Next trip after a nest arrival (Hecker & Moses 2015; CPFA-ARGoS): (1) if the fidelity flag f is set and
 CDF_Pois(c; lambda_sf) > U(0,1), site fidelity; (2) else, if any pheromone exists, follow one chosen by
@@ -7,7 +7,7 @@ give-up f is false, so only (2)-(3) remain.
 
 The starvation event does not exist in vanilla CPFA (p_r runs on every 0.5 s check instead); when a policy
 must answer it the CPFA way (an LLM fallback), it returns with the vanilla give-up odds over the window,
-1 - (1 - p_r)^(T_q / 0.5 s) (spec/llm-foraging.md, "Fallback").
+1 - (1 - p_r)^(T_q / 0.5 s) (docs/llm-foraging.md, "Fallback").
 """
 
 from __future__ import annotations

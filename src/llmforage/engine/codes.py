@@ -1,7 +1,8 @@
 """Integer codes the engine owns: robot states, decision events and actions.
 
-The engine must carry out every action, so it owns these codes (design.md, "Layers"). The names follow the
-paper's Section 4 and spec/llm-foraging.md's table; ``decisions`` maps them to the strings shown to a model.
+The engine must carry out every action, so it owns these codes (docs/design.md, "Layers"). The names follow
+the paper's Section 4 (docs/llm-foraging.md, "Three decision points"); ``decisions`` maps them to the
+strings shown to a model.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from enum import IntEnum
 
 
 class RobotState(IntEnum):
-    """CPFA states (spec/cpfa.md, "State machine"); WAITING = a decision is pending or its latency runs;
+    """CPFA states (docs/cpfa.md, "State machine"); WAITING = a decision is pending or its latency runs;
     SURVEYING = the in-place scan after every pickup (reference controller only)."""
 
     DEPARTING = 0
@@ -70,7 +71,7 @@ class Action(IntEnum):
 NEST_ACTIONS = (Action.USE_SITE_FIDELITY, Action.FOLLOW_PHEROMONE, Action.UNINFORMED_SEARCH)
 STARVATION_ACTIONS = (Action.CONTINUE_SEARCH, Action.RETURN_FOR_INFO)
 
-#: The whitelist per event (spec/llm-foraging.md, "Three decision points replace three CPFA choices").
+#: The whitelist per event (docs/llm-foraging.md, "Three decision points").
 ALLOWED: dict[Event, tuple[Action, ...]] = {
     Event.POST_DEPOSIT_DECISION: NEST_ACTIONS,
     Event.CENTRAL_ZONE_ARRIVAL_DECISION: NEST_ACTIONS,

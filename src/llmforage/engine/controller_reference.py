@@ -1,5 +1,5 @@
 """The reference CPFA controller's decision logic (CPFA-ARGoS source/CPFA/CPFA_controller.cpp, as
-docs/reference-mechanics.md describes it; spec/cpfa.md for the parameters).
+docs/reference-mechanics.md describes it; docs/cpfa.md, "Parameters").
 
 Per engine tick, for every robot, before it moves:
 

@@ -1,5 +1,5 @@
-"""CPFA logic shared by both controllers (spec/cpfa.md "State machine", "Pickup", "RETURNING", "Next trip";
-spec/llm-foraging.md for decision requests and actions).
+"""CPFA logic shared by both controllers (docs/cpfa.md, "State machine", "Pickup", "Pheromones",
+"Next trip"; docs/llm-foraging.md, "Three decision points" for decision requests and actions).
 
 Random search locations, picking an item up, giving up, the nest arrival (deposit, pheromone laying, the
 decision request), carrying out an action, the event log and the trip bookkeeping of the behaviour profile.
@@ -132,7 +132,7 @@ def take_item(rob, tr, b, r, item, density, site_x, site_y, t, ev, ev_n, log):
 
 @njit(inline="always", cache=True)
 def give_up(rob, tr, c, b, r, t, by_decision, ev, ev_n, log):
-    """Back to the nest empty-handed; giving up clears the fidelity flag (l_f itself is kept, spec CHOICE)."""
+    """Back to the nest empty-handed; giving up clears the fidelity flag (l_f itself is kept, a CHOICE)."""
     rob.state = RETURNING
     rob.fidelity = 0
     rob.give_ups += 1
@@ -210,7 +210,7 @@ def _depart(rob, tr, c, x, y, informed, trip):
 
 @njit(cache=True)
 def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
-    """Carry out robot (b, r)'s pending action at time t (spec/llm-foraging.md; infeasible -> uninformed)."""
+    """Carry out robot (b, r)'s pending action at time t (docs/llm-foraging.md; infeasible -> uninformed)."""
     a = rob.pend_act
     rob.pend_act = -1
     if log:

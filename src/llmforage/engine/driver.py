@@ -1,5 +1,5 @@
-"""The trial driver: runs every trial of a batch on its own clock until a decision point (design.md, "The one
-loop"; engine.sim is the Python side).
+"""The trial driver: runs every trial of a batch on its own clock until a decision point (docs/design.md, "The
+one loop"; engine.sim is the Python side).
 
 One engine tick of trial b at time t = tick * dt:
 

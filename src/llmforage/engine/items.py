@@ -1,4 +1,4 @@
-"""Resource items of a trial and their static cell grid (spec/cpfa.md "Pickup").
+"""Resource items of a trial and their static cell grid (docs/cpfa.md, "Pickup").
 
 Items never move, so each trial's items are bucketed once into square cells (``cstart``/``citems``, a CSR
 layout built by engine.sim); a query visits only the cells within reach of its radius.  Picked items stay in

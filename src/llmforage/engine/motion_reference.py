@@ -1,5 +1,5 @@
-"""The reference controller's movement layer, in seconds (docs/reference-mechanics.md "Motion", "Collision
-avoidance", "Forage range"; CPFA-ARGoS source/Base/BaseController.cpp).
+"""The reference controller's movement layer, in seconds (docs/reference-mechanics.md, "Motion", "Collision
+avoidance", "Forage range, start-up, nest"; CPFA-ARGoS source/Base/BaseController.cpp).
 
 A robot moves by a stack of open-loop, timed segments.  At a STOP instant with nothing stacked it plans ONE
 segment from its pose to its target: at the target (< 0.05 m) it stays; with a heading error above 0.1 rad

@@ -1,4 +1,4 @@
-"""Robot-robot neighbourhoods at O(1) per robot: a spatial hash of the robots' grid cells (issue 11).
+"""Robot-robot neighbourhoods at O(1) per robot: a spatial hash of the robots' grid cells.
 
 Every robot-robot query of the reference controller (the proximity ring, contacts, the contact conflict
 pass) reaches at most ``cell_size`` from a robot's pose at the start of the tick, so the robots it can

@@ -1,5 +1,5 @@
 """What a crowd does to the nest: throughput, the queue near the nest, and where avoidance costs time
-(issue 11, item 4 "Nest measures"; docs/reference-mechanics.md, "Forage range, start-up, nest" and
+(docs/reference-mechanics.md, "Crowds", "Forage range, start-up, nest" and
 "Collision avoidance").
 
 Counted by the trial driver (engine.driver) on every tick, exactly, never from sub-sampled frames, in the

@@ -1,4 +1,4 @@
-"""The pheromone list kept at the nest: laying, decay, roulette-wheel choice (spec/cpfa.md "Pheromones").
+"""The pheromone list kept at the nest: laying, decay, roulette-wheel choice (docs/cpfa.md, "Pheromones").
 
 Each trial has a fixed-capacity list of waypoints (x, y, t).  Weights are evaluated lazily from the laying
 time, so decay costs nothing per tick:

@@ -1,4 +1,5 @@
-"""Contact between bodies: robots never overlap each other, nor leave the walls (spec/cpfa.md "Arena").
+"""Contact between bodies: robots never overlap each other, nor leave the walls (docs/cpfa.md, "Arena, robots,
+motion").
 
 A move that would bring a robot within two radii of another loses its component towards that robot, so it
 slides along instead of pushing (or stopping dead, which deadlocks two robots that turn against each other);

@@ -3,7 +3,7 @@
 Computed from the engine's per-robot counters (engine.counters: every slice of simulated time credited to
 the state and wheel command that governed it, path length per state, trips, avoidance episodes) and from
 trial totals, never from sub-sampled frames.  Measure names are those of
-``reference/argos-cpfa-behaviour.json`` where they mean the same thing; like that file, every measure is
+``data/argos_cpfa_behaviour.json`` where they mean the same thing; like that file, every measure is
 the mean and sample standard deviation over the trials of a batch, and time fractions are fractions of
 robot-time.  The nest measures (engine.nest.nest_profile) are the sections ``nest`` (throughput, the queue
 within 1 m, avoidance by distance from the nest) and ``nest_series`` (their time series: lists, aggregated

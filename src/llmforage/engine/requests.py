@@ -1,4 +1,5 @@
-"""Decision requests and actions: the engine's first-class interface to policies (design.md, "The one loop").
+"""Decision requests and actions: the engine's first-class interface to policies (docs/design.md, "The one
+loop").
 
 ``Simulation.advance`` returns a :class:`DecisionBatch` of robots that reached a decision point; a policy
 returns :class:`Actions` for (a subset of) them and ``Simulation.apply`` carries them out. Everything a
@@ -76,7 +77,7 @@ class Actions:
 
     ``pheromone`` is the pheromone slot to follow for FOLLOW_PHEROMONE (-1: the engine's roulette pick for
     that request).  ``latency`` is how many simulated seconds the robot stands still before acting (the
-    latency model of spec/llm-foraging.md; 0 for the CPFA cascade).
+    latency model of docs/llm-foraging.md; 0 for the CPFA cascade).
     """
 
     action: np.ndarray  # int8, Action codes

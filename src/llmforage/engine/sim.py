@@ -1,4 +1,5 @@
-"""The batched simulation: many CPFA trials at once, with decision points as the interface (design.md).
+"""The batched simulation: many CPFA trials at once, with decision points as the interface (docs/design.md,
+"The one loop").
 
     sim = Simulation(configs, seeds)
     while not sim.done:

@@ -3,7 +3,7 @@
 The whole swarm of a batch is a structured array ``robots[b, r]`` (ROBOT), one record per trial
 ``trials[b]`` (TRIAL, which also carries that trial's seven CPFA parameters), and one record of constants
 ``consts`` (CONSTS: the robot preset, the tick, the decision settings).  Kernels read and write fields by
-name (``rob.x``, ``tr.deposited``), as do Python and the tests (``sim.robots["x"]``); design.md asks for
+name (``rob.x``, ``tr.deposited``), as do Python and the tests (``sim.robots["x"]``); docs/design.md asks for
 names instead of integer column indices, and numba compiles record field access to fixed offsets.
 
 Integer codes are taken from ``engine.codes`` at import, so the kernels cannot drift from the enums that
@@ -80,7 +80,7 @@ ROBOT = np.dtype(
         ("th", "f8"),
         ("tx", "f8"),
         ("ty", "f8"),
-        # CPFA state (spec/cpfa.md "State machine")
+        # CPFA state (docs/cpfa.md, "State machine")
         ("state", "i8"),
         ("carrying", "i8"),
         ("informed", "i8"),

@@ -1,7 +1,7 @@
 """Recorded trajectories: every k ticks, poses, states, carrying, deposits and resources left, plus the event
 log (pickups, deposits, pheromones laid, decision requests and actions), to one compressed ``.npz`` file.
 
-Pictures, animations and the viewer read this data and never drive the simulation (design.md).  Pheromone
+Pictures, animations and the viewer read this data and never drive the simulation (docs/design.md).  Pheromone
 weights need no per-frame storage: a pheromone's weight is a function of its laying event and the clock
 the engine used (engine.pheromones.weight), and it is gone at weight <= threshold, so ``pheromones_at``
 reconstructs the list exactly from the laying events.
