@@ -6,7 +6,7 @@ record per trial ``trials[b]`` (TRIAL, which also carries that trial's seven CPF
 constants ``consts`` (CONSTS: the robot preset, the tick, the decision settings), beside the items, the
 pheromones, the clocks and what the trials record.  The driver's kernels take the Batch and read its arrays
 by name (``batch.pher``), and records by field (``rob.x``, ``tr.deposited``), as do Python and the tests
-(``sim.robots["x"]``, ``sim.batch.robots``); the design asks for names instead of positions and integer
+(``sim.robots["x"]``, ``sim.batch.robots``); docs/design.md asks for names instead of positions and integer
 column indices, and numba compiles both to fixed offsets.  The event log's rows are read by column name too
 (``COL_*`` here, ``codes.LogColumn`` in Python).
 
@@ -93,7 +93,7 @@ ROBOT = np.dtype(
         ("th", "f8"),
         ("tx", "f8"),
         ("ty", "f8"),
-        # CPFA state (spec/cpfa.md "State machine")
+        # CPFA state (docs/cpfa.md, "State machine")
         ("state", "i8"),
         ("carrying", "i8"),
         ("informed", "i8"),
