@@ -36,7 +36,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from llmforage.config.errors import ConfigError
 from llmforage.config.loading import validate
@@ -150,8 +150,56 @@ class LLMPolicySpec(_PolicyBase):
         raise ValueError("must be 'measured', 'none' or 'fixed:<seconds >= 0>' (e.g. fixed:6.6)")
 
 
+class ReplayPolicySpec(_PolicyBase):
+    """A recorded decision log played back (``llmforage run --decisions FILE`` wrote it): the recorded run
+    again, decision for decision, with the same CPFA parameters as the recorded run."""
+
+    kind: Literal["replay"]
+    log: str = Field(min_length=1, description="decision log (JSON lines), relative to the experiment file")
+    params: str = "shipped"
+
+
+#: Policy kinds registered beside the built-in ones (llmforage.policies.register_policy adds to it).
+REGISTERED_KINDS: set[str] = set()
+
+
+def register_policy_kind(kind: str) -> None:
+    """Let experiment files name ``kind`` (its settings in the policy's ``settings`` table)."""
+    REGISTERED_KINDS.add(kind)
+
+
+class RegisteredPolicySpec(_PolicyBase):
+    """A policy registered with ``llmforage.policies.register_policy``; ``settings`` are its own."""
+
+    kind: str
+    params: str = "shipped"
+    settings: dict[str, Any] = Field(default_factory=dict, description="the registered policy's settings")
+
+    @field_validator("kind")
+    @classmethod
+    def _registered(cls, kind: str) -> str:
+        if kind not in REGISTERED_KINDS:
+            allowed = sorted({*BUILT_IN_KINDS, *REGISTERED_KINDS})
+            raise ValueError(f"kind = {kind!r} is no registered policy; allowed: {', '.join(allowed)}")
+        return kind
+
+
+BUILT_IN_KINDS = ("cpfa", "cpfa-per-config", "rules", "llm", "replay")
+
+
+def _policy_tag(value: Any) -> str:
+    kind = value.get("kind") if isinstance(value, dict) else getattr(value, "kind", None)
+    return kind if kind in BUILT_IN_KINDS else "registered"
+
+
 PolicySpec = Annotated[
-    CPFAPolicySpec | PerConfigPolicySpec | RulesPolicySpec | LLMPolicySpec, Field(discriminator="kind")
+    Annotated[CPFAPolicySpec, Tag("cpfa")]
+    | Annotated[PerConfigPolicySpec, Tag("cpfa-per-config")]
+    | Annotated[RulesPolicySpec, Tag("rules")]
+    | Annotated[LLMPolicySpec, Tag("llm")]
+    | Annotated[ReplayPolicySpec, Tag("replay")]
+    | Annotated[RegisteredPolicySpec, Tag("registered")],
+    Discriminator(_policy_tag),
 ]
 
 

@@ -43,7 +43,7 @@ from llmforage.config.experiment import LoadedExperiment
 from llmforage.engine.jit import kernel_source_hash
 from llmforage.experiments.executors import Executor
 from llmforage.experiments.store import ResultsStore
-from llmforage.experiments.tasks import Task, llm_backend_options
+from llmforage.experiments.tasks import Task
 
 Progress = Callable[[int, int, int], None]  # (trials done, trials in the sweep, trials failed)
 
@@ -128,10 +128,38 @@ def plan_check(loaded: LoadedExperiment) -> None:
     for spec in loaded.spec.policies:
         if spec.kind == "llm" and spec.base_url:
             check_base_url(spec.base_url, f"policy {spec.name!r}: base_url")
+        if spec.kind == "replay":
+            replay_log(loaded, spec)
     for cell in experiment_cells(loaded):
         for spec in loaded.spec.policies:
             policy_params(loaded, spec, cell)
         Simulation(cell.config, [loaded.spec.experiment.base_seed])
+
+
+def replay_log(loaded: LoadedExperiment, spec) -> Path:
+    """The decision log a replay policy plays back, checked to load (a ConfigError naming the policy)."""
+    from llmforage.decisions.log import load_decision_log
+
+    path = loaded.resolve(spec.log)
+    try:
+        records = load_decision_log(path)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"policy {spec.name!r}: log {path}: {exc}") from None
+    if not records:
+        raise ConfigError(f"policy {spec.name!r}: log {path} holds no decision records")
+    return path
+
+
+def task_spec(loaded: LoadedExperiment, spec, preflight: dict[str, dict] | None) -> dict:
+    """A policy's spec as its tasks get it: plain data, its files' paths absolute, an openai-compatible
+    backend with the structured-output mode the preflight negotiated."""
+    policy_spec = spec.model_dump(mode="json")
+    if spec.kind == "replay":
+        policy_spec["log"] = str(loaded.resolve(spec.log).resolve())
+    negotiated = (preflight or {}).get(spec.name, {}).get("response_format")
+    if spec.kind == "llm" and spec.backend == "openai-compatible" and negotiated:
+        policy_spec["response_format"] = negotiated
+    return policy_spec
 
 
 def preflight_endpoints(loaded: LoadedExperiment) -> dict[str, dict]:
@@ -139,6 +167,7 @@ def preflight_endpoints(loaded: LoadedExperiment) -> dict[str, dict]:
     name (with the structured-output mode its tasks will use), or EndpointError naming the policy."""
     from llmforage.llm.base import EndpointError
     from llmforage.llm.registry import create_backend
+    from llmforage.policies.llm import llm_backend_options
 
     reports: dict[str, dict] = {}
     for spec in loaded.spec.policies:
@@ -182,10 +211,7 @@ def plan(
                     continue
                 task_id = f"{cell.index}:{spec.name}:{chunk[0]}"
                 llm = spec.kind == "llm"
-                policy_spec = spec.model_dump(mode="json")
-                negotiated = (preflight or {}).get(spec.name, {}).get("response_format")
-                if llm and spec.backend == "openai-compatible" and negotiated:
-                    policy_spec["response_format"] = negotiated
+                policy_spec = task_spec(loaded, spec, preflight)
                 tasks.append(
                     Task(
                         task=task_id,

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from llmforage import policies
 from llmforage.config import SimConfig
 from llmforage.engine.profile import trial_profile
 from llmforage.engine.sim import Simulation
@@ -57,46 +58,15 @@ class TaskResult:
     stop: str | None = None  # why the whole sweep must stop (an LLM endpoint that stopped answering)
 
 
-def llm_backend_options(spec: dict[str, Any]) -> dict[str, Any]:
-    """The backend options an LLM policy spec names (the sweep's preflight and its tasks build the same)."""
-    options = {k: spec[k] for k in ("model", "base_url") if spec.get(k)}
-    if spec.get("response_format", "auto") != "auto":
-        options["response_format"] = spec["response_format"]
-    return options
-
-
 def build_policy(spec: dict[str, Any], task: Task):
-    """The policy a spec describes; an LLM policy gets the task's answer cache."""
-    kind = spec["kind"]
-    if kind in ("cpfa", "cpfa-per-config"):
-        from llmforage.policies.cpfa import CPFAPolicy
-
-        return CPFAPolicy()
-    if kind == "rules":
-        from llmforage.policies.rules import RulesPolicy
-
-        return RulesPolicy()
-    if kind == "llm":
+    """The policy a spec describes (the one registry, llmforage.policies); a policy that caches its
+    answers (LLM-Foraging) gets the task's answer cache."""
+    policy = policies.build(spec, threads=task.numba_threads)
+    if hasattr(policy, "fingerprint") and hasattr(policy, "cache"):
         from llmforage.llm.cache import AnswerCache
-        from llmforage.policies.llm import LLMPolicy
 
-        options = llm_backend_options(spec)
-        if spec["backend"] == "embedded" and task.numba_threads:
-            # a worker process gets one core: more model threads than cores make llama.cpp crawl
-            options["n_threads"] = task.numba_threads
-        policy = LLMPolicy(
-            spec["backend"],
-            backend_options=options,
-            latency=spec["latency"],
-            timeout=spec["timeout"],
-            concurrency=spec.get("concurrency"),
-            whitelist=spec.get("whitelist", "paper"),
-            prompt_version=spec.get("prompt_version"),
-            max_failure_rate=spec.get("max_failure_rate", 0.5),
-        )
         policy.cache = AnswerCache(policy.fingerprint(), task.cached_answers, task.journal)
-        return policy
-    raise ValueError(f"unknown policy kind {kind!r}")
+    return policy
 
 
 def _trial_row(sim: Simulation, b: int, seconds: float) -> dict[str, Any]:

@@ -450,3 +450,31 @@ class LLMPolicy:
             error=outcome.error,
             cached=cached,
         )
+
+
+#: The keys of an LLM policy spec that are its backend's options (the rest are the policy's).
+BACKEND_KEYS = ("model", "base_url", "response_format")
+
+
+def llm_backend_options(spec: dict[str, Any]) -> dict[str, Any]:
+    """The backend options an LLM policy spec names (the sweep's preflight and its tasks build the same)."""
+    options = {k: spec[k] for k in ("model", "base_url") if spec.get(k)}
+    if spec.get("response_format", "auto") != "auto":
+        options["response_format"] = spec["response_format"]
+    return options
+
+
+def from_spec(settings: dict[str, Any], threads: int | None = None) -> LLMPolicy:
+    """LLM-Foraging from a spec's settings (an experiment's ``[[policies]]`` table, ``run``'s options):
+    ``backend`` and its ``model``, ``base_url``, ``response_format``, and the policy's own keyword arguments
+    (``latency``, ``timeout``, ``concurrency``, ``whitelist``, ``prompt_version``, ``max_failure_rate``...).
+    ``threads``: the cores a worker process gives an embedded model (more threads than cores make llama.cpp
+    crawl)."""
+    settings = dict(settings)
+    backend = settings.pop("backend", "embedded")
+    options = llm_backend_options(settings)
+    for key in BACKEND_KEYS:
+        settings.pop(key, None)
+    if backend == "embedded" and threads:
+        options["n_threads"] = threads
+    return LLMPolicy(backend, backend_options=options, **settings)

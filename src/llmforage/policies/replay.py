@@ -101,3 +101,13 @@ class ReplayPolicy:
             wait[row] = record.wait_s
             self.replayed.append(record)
         return Actions(action=action, pheromone=pheromone, latency=wait)
+
+
+def from_spec(settings: dict, **_context) -> ReplayPolicy:
+    """A replay from a spec's settings: ``records`` (decision records) or ``log`` (a decision log's path),
+    and optionally ``time_tolerance``."""
+    settings = dict(settings)
+    records = settings.pop("records", None)
+    if records is None:
+        records = settings.pop("log")
+    return ReplayPolicy(records, **settings)

@@ -11,9 +11,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from llmforage import policies
 from llmforage.config.models import CPFAParams, SimConfig
 from llmforage.engine.sim import Simulation
-from llmforage.policies.cpfa import CPFAPolicy
 
 Evaluator = Callable[[np.ndarray, list[int]], np.ndarray]
 
@@ -28,7 +28,7 @@ def evaluate(sim_config: SimConfig, genomes: np.ndarray, seeds: list[int]) -> np
             configs.append(cfg)
             run_seeds.append(int(seed))
     sim = Simulation(configs, run_seeds)
-    results = sim.run(CPFAPolicy())
+    results = sim.run(policies.build({"kind": "cpfa"}))
     return np.array([r.deposited for r in results], dtype=np.float64).reshape(len(genomes), len(seeds))
 
 
