@@ -161,7 +161,31 @@ BAD_INPUTS = [
     (["sweep", "quick", "--store", "blocker/s.sqlite"], "--store blocker/s.sqlite: cannot write under"),
     (["report", "binary.toml", "--out", "blocker/report"], "--out blocker/report: cannot write under"),
     (["export", "binary.toml", "--out", "blocker"], "--out blocker: is a file, not a folder"),
-]
+    # the checks every command shares: output folders probed before any work, ranges, the tick count
+    (["teamsize", "--out", "blocker/ts", "--sizes", "4"], "--out blocker/ts: cannot write under"),
+    (["teamsize", "--out", "blocker", "--sizes", "4"], "--out blocker: is a file, not a folder"),
+    (["teamsize", "--trials", "0"], "--trials = 0; allowed [1, 1000]"),
+    (["teamsize", "--seed", "-1"], "--seed = -1; allowed [0, 2^62"),
+    (["teamsize", "--start", "middle"], "--start = 'middle'; allowed: nest, edge"),
+    (["teamsize", "--sizes", "4", "--tick", "0.00001"], "--tick = 1e-05 s with --duration = 1800 s makes"),
+    (["sweep", "quick", "--workers", "5000"], "--workers = 5000; allowed [1, 4096]"),
+    (["animate", "rec.npz", "--out", "a.gif", "--fps", "0"], "--fps = 0; allowed [1, 60]"),
+    (["animate", "rec.npz", "--out", "a.gif", "--fps", "nan"], "--fps = nan; allowed [1, 60]"),
+    (["animate", "rec.npz", "--out", "a.gif", "--speed", "0"], "--speed = 0; allowed (0, 100000]"),
+    (["animate", "rec.npz", "--out", "blocker/a.gif"], "--out blocker/a.gif: cannot write under"),
+    (["run", "--tick", "0.00001", "--duration", "600"],
+     "--tick = 1e-05 s with --duration = 600 s makes 60,000,000 ticks per trial; allowed at most 10,000,000"),
+    # options that make no sense for the chosen policy
+    (["run", "--decisions", "d.jsonl"], "--decisions d.jsonl: --policy cpfa keeps no decision records"),
+    (["run", "--policy", "rules", "--decisions", "d.jsonl"], "--policy rules keeps no decision records"),
+    (["run", "--backend", "openai"], "--backend: --policy cpfa takes no --backend (only llm does)"),
+    (["run", "--policy", "rules", "--latency", "none"], "--latency: --policy rules takes no --latency"),
+    (["run", "--replay", "other_seed.jsonl"], "--replay: --policy cpfa takes no --replay (only replay"),
+    (["run", "--policy", "replay", "--replay", "other_seed.jsonl", "--model", "m"], "takes no --model"),
+    (["tune", "--checkpoint", "blocker/ga.ckpt"], "--checkpoint blocker/ga.ckpt: cannot write under"),
+    (["tune", "--preset", "fast"], "--preset = 'fast'; allowed: paper"),
+    (["tune", "--per-config", "--grid", "mine"], "--grid = 'mine'; allowed: paper"),
+]  # fmt: skip
 
 
 @pytest.mark.parametrize(("args", "needle"), BAD_INPUTS, ids=[" ".join(a[-3:]) for a, _ in BAD_INPUTS])

@@ -37,7 +37,14 @@ def validate(model: type, data: dict[str, Any], source: str = "", prefix: str = 
 
 def load_sim_config(path: str | Path) -> SimConfig:
     """A SimConfig from a TOML file whose tables mirror the model (``[arena]``, ``[trial]``, ...)."""
-    return validate(SimConfig, _read_toml(path), str(path))
+    return read_sim_config(path)[0]
+
+
+def read_sim_config(path: str | Path) -> tuple[SimConfig, dict[str, Any]]:
+    """A SimConfig from a TOML file, and the file's tables as read (what the file sets itself), from one
+    reading of the file."""
+    data = _read_toml(path)
+    return validate(SimConfig, data, str(path)), data
 
 
 def load_params(path: str | Path) -> CPFAParams:

@@ -5,26 +5,25 @@ offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the paper's f
 ``feasible`` whitelist (a robot is only offered actions it can carry out: a documented deviation from the
 paper, which lists every action of the event; a 135M model otherwise spends most decisions on infeasible
 ones) and the same CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).
-Writes a comparison table, the operational metrics with the model's probe verdict, a box plot, the initial
-layout and, for one LLM-Foraging trial with its decisions, an animation, the HTML viewer and a pickup ->
-deposit -> decision snapshot strip.
+This module runs the policies and writes ``demo.json``; the pictures (a box plot, the initial layout and,
+for one LLM-Foraging trial with its decisions, an animation, the HTML viewer and a pickup -> deposit ->
+decision snapshot strip) are viz.demo's, and the tables the command line's.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
-from rich.table import Table
-
+from llmforage import policies
 from llmforage.config import DISTRIBUTIONS, CPFAParams, SimConfig, load_params, paper_cell
 from llmforage.config.models import TrialConfig
 from llmforage.experiments.runner import RunResult, run_trials
-from llmforage.policies import closing, make_policy
+from llmforage.policies import closing
 
 DEMO_ROBOTS = 4
 DEMO_ARENA = 6.0
@@ -46,25 +45,31 @@ def ga_params() -> tuple[CPFAParams, str]:
     return CPFAParams(), "CPFAExample reference set"
 
 
-def watch_trial(watched: RunResult, records: list, out_dir: Path, trial: int = 0) -> dict[str, str]:
-    """The recording of the watched policy, and of its trial ``trial`` an animation, the HTML viewer and a
-    snapshot strip (pickup -> deposit -> decision), each with the trial's decisions from ``records``."""
-    from llmforage.viz.animate import animate
-    from llmforage.viz.decisions import trial_decisions
-    from llmforage.viz.html import write_viewer
-    from llmforage.viz.snapshots import NoTripError, snapshot_strip
+#: How the demo names its policies in tables and plots.
+LABELS = {"llm": "LLM-Foraging", "cpfa": "GA-CPFA", "rules": "rules"}
+#: The LLM arm's spec (the one policy registry builds it, as every command's).
+LLM_SPEC = {"kind": "llm", "backend": "embedded", "latency": "fixed:6.6", "whitelist": "feasible"}
 
-    traj = watched.trajectory
-    stem = f"{watched.policy}_trial{trial}"
-    files = {"trajectory": str(traj.save(out_dir / f"{watched.policy}_trajectory.npz"))}
-    decisions = trial_decisions(traj, trial, records or None)
-    files["animation"] = str(animate(traj, trial, out_dir / f"{stem}.gif", decisions=decisions))
-    files["viewer"] = str(write_viewer(traj, trial, out_dir / f"{stem}.html", decisions=decisions))
-    # A trial too short for one whole trip has no strip.
-    with contextlib.suppress(NoTripError):
-        strip = snapshot_strip(traj, trial, out_dir / f"{stem}_snapshots.png", None, decisions)
-        files["snapshots"] = str(strip)
-    return files
+
+@dataclass
+class Demo:
+    """The demo's runs: one RunResult per policy, on the same seeds, and the LLM arm's decision records."""
+
+    config: SimConfig
+    params_source: str
+    seeds: list[int]
+    runs: dict[str, RunResult] = field(default_factory=dict)
+    llm_records: list = field(default_factory=list)
+
+    @property
+    def watched(self) -> RunResult:
+        """The run whose first trial is recorded and drawn (LLM-Foraging's, else the CPFA's)."""
+        return self.runs.get("llm") or self.runs["cpfa"]
+
+
+def demo_specs(with_llm: bool) -> list[dict[str, Any]]:
+    """The policies compared, as specs: LLM-Foraging (when asked), GA-CPFA, rules."""
+    return ([LLM_SPEC] if with_llm else []) + [{"kind": "cpfa"}, {"kind": "rules"}]
 
 
 def run_demo(
@@ -73,93 +78,63 @@ def run_demo(
     duration: float = 300.0,
     seed: int = 2026,
     with_llm: bool = True,
-    console: Console | None = None,
-    err: Console | None = None,
-) -> dict[str, Any]:
-    console = console or Console()
-    err = err or Console(stderr=True)
+    timed: Callable[[str, float], None] | None = None,
+) -> Demo:
+    """Run every policy of the demo on the same seeds (the watched one recorded); the LLM arm's decision
+    log goes to ``out_dir/llm_decisions.jsonl``.  ``timed(policy, seconds)`` hears of each as it ends."""
+    from llmforage.decisions.log import save_decision_log
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     params, params_source = ga_params()
-    cfg = demo_config(duration, params)
-    console.print(
-        f"[bold]llmforage demo[/]: {cfg.label()} ({cfg.robot}), {trials} trials × {duration:g} s, "
-        f"base seed {seed}; CPFA parameters: {params_source}"
-    )
-    runs: dict[str, RunResult] = {}
-    llm_records: list = []
-    policies: list[tuple[str, dict[str, Any]]] = [("cpfa", {}), ("rules", {})]
-    if with_llm:
-        policies.insert(
-            0, ("llm", {"backend_factory": "embedded", "latency": "fixed:6.6", "whitelist": "feasible"})
-        )
-        console.print(
-            "LLM-Foraging: embedded model, latency fixed:6.6, whitelist [bold]feasible[/] (only actions the "
-            "robot can carry out are offered; the paper offers the event's full list)"
-        )
-    for name, kwargs in policies:
+    demo = Demo(demo_config(duration, params), params_source, [seed + i for i in range(trials)])
+    for spec in demo_specs(with_llm):
+        name = spec["kind"]
         started = time.perf_counter()
-        err.print(f"running {name} …")
         record_every = 10 if name == "llm" or (name == "cpfa" and not with_llm) else 0
-        with closing(make_policy(name, **kwargs)) as policy:
-            runs[name] = run_trials(cfg, policy, trials, seed, record_every=record_every)
+        with closing(policies.build(spec)) as policy:
+            demo.runs[name] = run_trials(demo.config, policy, trials, seed, record_every=record_every)
             if name == "llm":
-                from llmforage.decisions.log import save_decision_log
+                demo.llm_records = list(policy.records)
+                save_decision_log(demo.llm_records, out_dir / "llm_decisions.jsonl")
+        if timed is not None:
+            timed(name, time.perf_counter() - started)
+    return demo
 
-                llm_records = list(policy.records)
-                save_decision_log(llm_records, out_dir / "llm_decisions.jsonl")
-        err.print(f"  {name}: {time.perf_counter() - started:.1f} s")
 
-    labels = {"llm": "LLM-Foraging", "cpfa": "GA-CPFA", "rules": "rules"}
-    table = Table(title=f"resources deposited per trial — {cfg.label()}, {duration:g} s")
-    table.add_column("policy")
-    for i in range(trials):
-        table.add_column(f"seed {seed + i}", justify="right")
-    table.add_column("mean ± sd", justify="right")
-    for name, result in runs.items():
-        s = result.summary()
-        table.add_row(labels[name], *map(str, result.deposited), f"{s['mean']:.1f} ± {s['sd']:.1f}")
-    console.print(table)
-    if "llm" in runs and runs["llm"].llm:
-        from llmforage.cli import print_llm_metrics
-
-        m = runs["llm"].llm
-        print_llm_metrics(m, console)
-        share = m["infeasible"] / m["decisions"] if m.get("decisions") else 0.0
-        console.print(f"infeasible answers: {m['infeasible']} of {m.get('decisions', 0)} ({share:.0%})")
-
-    rows = [
+def comparison_rows(demo: Demo) -> list[dict[str, Any]]:
+    """One row per policy and trial: what the comparison box plot draws."""
+    cfg = demo.config
+    return [
         {
-            "policy": labels[name],
+            "policy": LABELS[name],
             "distribution": cfg.resources.distribution,
             "robots": cfg.trial.robots,
             "arena": cfg.arena.size,
             "deposited": d,
         }
-        for name, result in runs.items()
+        for name, result in demo.runs.items()
         for d in result.deposited
     ]
-    files: dict[str, str] = {}
-    from llmforage.viz.layout import plot_layouts
-    from llmforage.viz.plots import boxplot_comparison
 
-    files["boxplot"] = str(boxplot_comparison(rows, out_dir / "comparison.png"))
-    layout_cfgs = {d: paper_cell(DEMO_ROBOTS, DEMO_ARENA, d) for d in DISTRIBUTIONS}
-    files["layout"] = str(plot_layouts(layout_cfgs, seed, out_dir / "layout.png"))
-    watched = runs.get("llm") or runs["cpfa"]
-    if watched.trajectory is not None:
-        files.update(watch_trial(watched, llm_records, out_dir))
-    summary = {name: {**r.summary(), "deposited": r.deposited} for name, r in runs.items()}
+
+def layout_configs() -> dict[str, SimConfig]:
+    """The demo's arena under every distribution (the layout picture)."""
+    return {d: paper_cell(DEMO_ROBOTS, DEMO_ARENA, d) for d in DISTRIBUTIONS}
+
+
+def write_demo_report(demo: Demo, files: dict[str, str], out_dir: Path) -> Path:
+    """``demo.json``: the configuration, the parameters' source, every policy's deposits, the LLM metrics
+    and the files written."""
+    runs = demo.runs
     report = {
-        "config": cfg.model_dump(mode="json"),
-        "params_source": params_source,
-        "base_seed": seed,
-        "policies": summary,
+        "config": demo.config.model_dump(mode="json"),
+        "params_source": demo.params_source,
+        "base_seed": demo.seeds[0],
+        "policies": {name: {**r.summary(), "deposited": r.deposited} for name, r in runs.items()},
         "llm": runs["llm"].llm if "llm" in runs else None,
         "files": files,
     }
-    (out_dir / "demo.json").write_text(json.dumps(report, indent=2, default=str))
-    for what, path in files.items():
-        console.print(f"{what}: {path}", markup=False, highlight=False)
-    console.print(f"report: {out_dir / 'demo.json'}", markup=False, highlight=False)
-    return report
+    path = Path(out_dir) / "demo.json"
+    path.write_text(json.dumps(report, indent=2, default=str))
+    return path

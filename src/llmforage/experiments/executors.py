@@ -49,15 +49,27 @@ def _failed(task: Task, error: str) -> TaskResult:
     return TaskResult(task.task, task.cell, task.policy, task.seeds, "failed", 0.0, rows, error)
 
 
+def _one_numba_thread() -> None:
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes (default: one per core), each with one numba thread since the
+    workers already fill the cores; spawned, not forked: numba's threading layer must not be forked once
+    started.  The sweep's process executor runs in one; ``tune --per-config`` hands one to the GA."""
+    workers = max(1, int(workers or os.cpu_count() or 1))
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_one_numba_thread)
+
+
 class ProcessExecutor:
     name = "process"
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = max(1, int(workers or os.cpu_count() or 1))
-        # spawn, not fork: numba's threading layer must not be forked once started.
-        self._pool = ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
-        )
+        self._pool = process_pool(self.workers)
 
     def run(self, tasks: Iterable[Task]) -> Iterator[TaskResult]:
         pending: dict[Future, Task] = {}
