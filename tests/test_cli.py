@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 
 import numpy as np
@@ -292,3 +293,44 @@ def test_run_preset_errors_exit_2(args, message, tmp_path):
     )
     assert result.exit_code == 2
     assert message in result.output
+
+
+# --- the first run of an install compiles the engine's kernels, and says so ------------------------------
+
+
+def test_a_run_without_compiled_kernels_says_it_compiles_them_once_and_how_long_it_took(
+    tmp_path, monkeypatch
+):
+    from llmforage.experiments import warmup
+
+    args = ("run", "--trials", "1", "--duration", "5", "--seed", "1", "--json")
+    cached = invoke(*args)
+    assert warmup.kernels_cached() and "compil" not in cached.stderr  # the suite's kernels are compiled
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "fresh"))  # a fresh install's empty cache
+    assert not warmup.kernels_cached()
+    fresh = invoke(*args)
+    assert fresh.exit_code == 0, fresh.output
+    told = " ".join(fresh.stderr.split())
+    assert "compiling the engine's kernels once (about 3 to 5 minutes on 2 cores" in told
+    assert re.search(r"engine kernels compiled in \d+\.\d s", told), told
+    assert (
+        json.loads(fresh.stdout)["trials"][0]["deposited"]
+        == json.loads(cached.stdout)["trials"][0]["deposited"]
+    )
+
+
+def test_demo_reports_the_kernels_time_apart_from_each_policys(tmp_path):
+    out = tmp_path / "demo"
+    res = invoke("demo", "--no-llm", "--out", str(out), "--trials", "1", "--duration", "30", "--seed", "3")
+    assert res.exit_code == 0, res.output
+    told = " ".join(res.stderr.split())
+    assert re.search(r"engine kernels loaded from the cache in \d+\.\d s", told), told
+    assert re.search(r"cpfa: ran in \d+\.\d s rules: ran in \d+\.\d s", told), told
+    assert told.index("engine kernels") < told.index("cpfa: ran in")
+    report = json.loads((out / "demo.json").read_text())
+    assert set(report["policies"]) == {"cpfa", "rules"} and report["base_seed"] == 3
+    printed = " ".join(res.stdout.split())
+    for name, numbers in report["policies"].items():
+        label = {"cpfa": "GA-CPFA", "rules": "rules"}[name]
+        assert f"{label} │ {numbers['deposited'][0]} │" in printed
+    assert {"boxplot", "layout", "animation", "viewer"} <= set(report["files"])
