@@ -5,6 +5,9 @@ User text (model names, paths) is printed as text, never as rich markup.
 
 from __future__ import annotations
 
+import json
+import sys
+from collections.abc import Callable
 from typing import Any
 
 from rich.console import Console
@@ -12,6 +15,14 @@ from rich.markup import escape
 from rich.table import Table
 
 from llmforage.cli.common import out, say
+
+
+def emit(value: Any, as_json: bool, printer: Callable[[Any], None], **dumps: Any) -> None:
+    """``value`` as one JSON line on stdout and nothing else (``--json``), else as ``printer`` writes it."""
+    if as_json:
+        sys.stdout.write(json.dumps(value, **dumps) + "\n")
+    else:
+        printer(value)
 
 
 def print_run(result, console: Console = out) -> None:

@@ -4,7 +4,6 @@ model's decisions move with its inputs)."""
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Annotated, Any
@@ -38,7 +37,7 @@ from llmforage.cli.policy import (
     open_decision_log,
 )
 from llmforage.cli.progress import track
-from llmforage.cli.render import preflight_line, print_profile, print_run
+from llmforage.cli.render import emit, preflight_line, print_profile, print_run
 from llmforage.config import DISTRIBUTIONS, SimConfig
 
 TrialsOpt = Annotated[int, typer.Option(help="number of trials")]
@@ -203,7 +202,7 @@ def run_policy(cfg: SimConfig, pol, request: RunRequest, seed: int):
 
 def print_outcome(result, request: RunRequest) -> None:
     if request.as_json:
-        sys.stdout.write(json.dumps(result.as_dict()) + "\n")
+        emit(result.as_dict(), True, print)
         return
     print_run(result)
     if result.profile is not None:
@@ -294,9 +293,6 @@ def probe(
             if told and not as_json:
                 say(told, err)
             report = run_probe(built, samples=samples, threshold=threshold, timeout=timeout)
-        if as_json:
-            sys.stdout.write(json.dumps(report, default=str) + "\n")
-            return
-        out.print_json(json.dumps(report, default=str))
+        emit(report, as_json, lambda found: out.print_json(json.dumps(found, default=str)), default=str)
 
     guarded(probe_model)

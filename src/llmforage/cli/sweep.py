@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -13,7 +11,7 @@ from llmforage.cli.checks import check_choice, check_folder, check_output, check
 from llmforage.cli.common import UsageError, guarded
 from llmforage.cli.kernels import ensure_kernels
 from llmforage.cli.progress import track
-from llmforage.cli.render import print_files, print_report, print_sweep
+from llmforage.cli.render import emit, print_files, print_report, print_sweep
 
 StoreArg = Annotated[Path, typer.Argument(help="a results store (llmforage sweep)")]
 
@@ -81,10 +79,7 @@ def run_experiment(
             summary = run_sweep(loaded, path, runner, new=new, progress=show_trials)
     finally:
         runner.close()
-    if as_json:
-        sys.stdout.write(json.dumps(asdict(summary)) + "\n")
-    else:
-        print_sweep(summary)
+    emit(summary, as_json, print_sweep, default=asdict)
 
 
 def report(
@@ -116,10 +111,7 @@ def write_report(store: Path, out_dir: Path, baseline: str | None, as_json: bool
         result = write(store, out_dir, baseline=baseline)
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    if as_json:
-        sys.stdout.write(json.dumps(result, default=str) + "\n")
-    else:
-        print_report(result)
+    emit(result, as_json, print_report, default=str)
 
 
 def export(

@@ -4,7 +4,6 @@ to the nest."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -14,7 +13,7 @@ from llmforage.cli.checks import check_choice, check_folder, check_range, check_
 from llmforage.cli.common import UsageError, guarded
 from llmforage.cli.kernels import ensure_kernels
 from llmforage.cli.progress import track
-from llmforage.cli.render import print_files, print_team_size
+from llmforage.cli.render import emit, print_files, print_team_size
 from llmforage.config import footbot_example, merge
 
 #: What the command writes in --out.
@@ -105,8 +104,9 @@ def team_size_and_report(
     json_path = out_dir / TEAM_SIZE_FILES[0]
     json_path.write_text(json.dumps(curve, indent=1, allow_nan=False) + "\n")
     png_path = team_size_figure(curve, out_dir / TEAM_SIZE_FILES[1])
-    if as_json:
-        sys.stdout.write(json.dumps(curve, allow_nan=False) + "\n")
-        return
-    print_team_size(curve)
-    print_files({"curve": json_path, "figure": png_path})
+
+    def print_curve(curve: dict) -> None:
+        print_team_size(curve)
+        print_files({"curve": json_path, "figure": png_path})
+
+    emit(curve, as_json, print_curve, allow_nan=False)
