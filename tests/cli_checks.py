@@ -1,5 +1,5 @@
-"""What every command's bad input must do (cli.py: one message naming the option, exit code 2, nothing
-written, nothing on stdout), shared by the command-line tests."""
+"""What every command's bad input must do (llmforage.cli.common: one message naming the option, exit code
+2, nothing written, nothing on stdout), shared by the command-line tests."""
 
 from __future__ import annotations
 

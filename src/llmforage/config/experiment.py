@@ -24,6 +24,11 @@ spec/llm-foraging.md "Experiment protocol").
     latency = "fixed:6.6"
     max_failure_rate = 0.5 # circuit breaker; openai-compatible backends also take response_format
 
+A policy may also be ``kind = "replay"`` with ``log = "decisions.jsonl"`` (a decision log that
+``llmforage run --policy llm --decisions FILE`` wrote, played back on the same seeds and configuration), or
+the kind of a policy registered with ``llmforage.policies.register_policy``, its own settings in a
+``settings = { ... }`` table.
+
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
 the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
 """
