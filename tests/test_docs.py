@@ -17,15 +17,7 @@ SUFFIXES = {".py", ".md", ".txt", ".json", ".toml", ".js", ".html", ".css", ""}
 
 #: Files other work owns that still carry old references; each entry names why it is still here and fails
 #: ``test_known_stale_files_still_need_their_entry`` once the file is clean (then delete the entry).
-KNOWN_STALE: dict[str, str] = {
-    "src/llmforage/cli.py": "split into a package by the command-line work, which rewrites its help texts",
-    "src/llmforage/experiments/demo.py": "moves with the command line's demo",
-    "src/llmforage/policies/__init__.py": "rewritten by the one-policy-registry work",
-    "src/llmforage/policies/llm.py": "rewritten by the one-policy-registry work",
-    "src/llmforage/policies/replay.py": "rewritten by the one-policy-registry work",
-    "src/llmforage/policies/rules.py": "rewritten by the one-policy-registry work",
-    "src/llmforage/policies/cpfa.py": "rewritten by the one-policy-registry work",
-}
+KNOWN_STALE: dict[str, str] = {}
 
 #: A folder outside the repository (the design documents once lived beside it, never in it).
 OUTSIDE = re.compile(r"\.\./shared\b|(?<![\w.-])shared/(?:spec|reference|paper|design)")

@@ -38,19 +38,7 @@ RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
 
 #: Known upward imports, by importing module and the layer it reaches; each says why it is still there.
 #: An entry that no longer matches any import fails ``test_known_exceptions_are_still_needed``: delete it.
-KNOWN_UPWARD: dict[tuple[str, str], str] = {
-    ("llmforage.experiments.demo", "cli"): (
-        "the demo prints LLM metrics and animates through the command line's helpers; the split of the "
-        "command line into a package moves them below it"
-    ),
-    ("llmforage.experiments.demo", "viz"): (
-        "the demo draws its pictures itself; it goes with the demo's move out of experiments"
-    ),
-    ("llmforage.tuning", "viz"): (
-        "the deprecated lazy alias llmforage.tuning.plot_fitness, kept until the command line imports "
-        "llmforage.viz.fitness.plot_fitness"
-    ),
-}
+KNOWN_UPWARD: dict[tuple[str, str], str] = {}
 
 _REGISTRY_STRING = re.compile(r"^(llmforage(?:\.[A-Za-z_][A-Za-z0-9_]*)+)(?::[A-Za-z_][A-Za-z0-9_]*)?$")
 

@@ -148,13 +148,20 @@ def tune_every_cell(request: TuneRequest, settings) -> None:
     from llmforage.experiments.executors import process_pool
     from llmforage.tuning import cost_comparison, paper_cells, tune_many
     from llmforage.tuning.engine_eval import make_evaluator
+    from llmforage.viz.fitness import plot_fitness
 
     cells = paper_cells()
     ensure_kernels(cells[0])  # once here, not in every worker at the same time
     err.print(f"tuning {len(cells)} configurations with {request.workers} workers …")
     with process_pool(request.workers) as pool:
         files = tune_many(
-            cells, settings, make_evaluator, executor=pool, out_dir=request.out_dir, resume=request.resume
+            cells,
+            settings,
+            make_evaluator,
+            executor=pool,
+            out_dir=request.out_dir,
+            resume=request.resume,
+            plot=plot_fitness,
         )
     print_files(files)
     comparison = cost_comparison(settings, 0.0, cells=len(cells))
@@ -176,8 +183,9 @@ def training_config(request: TuneRequest, duration: float):
 
 def tune_one(request: TuneRequest, settings) -> None:
     """One GA run on the training configuration, under a bar of generations; its files and tables."""
-    from llmforage.tuning import plot_fitness, run_ga, write_params_file
+    from llmforage.tuning import run_ga, write_params_file
     from llmforage.tuning.engine_eval import make_evaluator
+    from llmforage.viz.fitness import plot_fitness
 
     training = training_config(request, settings.duration)
     evaluator = make_evaluator(training)

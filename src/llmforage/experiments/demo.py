@@ -4,7 +4,8 @@ All three policies face the same seeds, so the same layouts (paper Sec. 5).  LLM
 offline model by default (llama.cpp + SmolLM2-135M from PyPI) with the paper's fixed 6.6 s latency, the
 ``feasible`` whitelist (a robot is only offered actions it can carry out: a documented deviation from the
 paper, which lists every action of the event; a 135M model otherwise spends most decisions on infeasible
-ones) and the same CPFA parameters as the GA-CPFA baseline it is compared with (spec/llm-foraging.md).
+ones) and the same CPFA parameters as the GA-CPFA baseline it is compared with (docs/llm-foraging.md,
+"Experiment protocol").
 This module runs the policies and writes ``demo.json``; the pictures (a box plot, the initial layout and,
 for one LLM-Foraging trial with its decisions, an animation, the HTML viewer and a pickup -> deposit ->
 decision snapshot strip) are viz.demo's, and the tables the command line's.

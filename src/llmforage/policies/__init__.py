@@ -1,4 +1,4 @@
-"""Who decides at decision points: one registry of policies (design.md "policies").
+"""Who decides at decision points: one registry of policies (docs/design.md, "Registries").
 
 A policy is any object with ``decide(batch: DecisionBatch) -> Actions`` and a ``name``; ``uses_starvation``
 says whether the engine should fire SEARCH_STARVATION_DECISION (and turn p_r off) for it.  Heavy policies
@@ -109,7 +109,8 @@ def make_policy(name: str, **kwargs: Any) -> Policy:
 
 
 def uses_starvation(policy: object) -> bool:
-    """LLM-Foraging replaces p_r by the starvation event; the CPFA keeps p_r (spec/llm-foraging.md)."""
+    """LLM-Foraging replaces p_r by the starvation event; the CPFA keeps p_r
+    (docs/llm-foraging.md, "Three decision points")."""
     return bool(getattr(policy, "uses_starvation", False))
 
 

@@ -1,4 +1,4 @@
-"""The vanilla CPFA policy: the Poisson-CDF cascade at the nest (spec/cpfa.md "Next trip").
+"""The vanilla CPFA policy: the Poisson-CDF cascade at the nest (docs/cpfa.md, "Next trip").
 
 p_r runs inside the engine on every 0.5 s check, so this policy never sees a starvation event unless the
 configuration turns starvation on; then it answers with the vanilla give-up odds over the window.

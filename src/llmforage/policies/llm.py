@@ -1,6 +1,6 @@
 """LLM-Foraging's policy: each robot asks its own LLM at the three decision points (paper Sec. 4).
 
-spec/llm-foraging.md end to end, for a batch of pending decisions:
+docs/llm-foraging.md end to end, for a batch of pending decisions:
 
 1. observation of each robot's local state -> versioned prompt (``llmforage.decisions``);
 2. every request sent at once through the bounded :class:`~llmforage.llm.dispatch.Dispatcher`, each robot
@@ -59,7 +59,8 @@ from llmforage.llm.registry import create_backend
 
 @dataclass(frozen=True)
 class LatencyModel:
-    """How long (simulated seconds) a robot stands still for its answer (spec, "Time while a robot waits")."""
+    """How long (simulated seconds) a robot stands still for its answer (docs/llm-foraging.md,
+    "Latency model")."""
 
     kind: str  # "measured" | "fixed" | "none"
     seconds: float = 0.0
@@ -143,7 +144,8 @@ class LLMPolicy:
     """
 
     name = "llm"
-    #: LLM-Foraging's starvation event replaces the per-check p_r give-up (spec/llm-foraging.md).
+    #: LLM-Foraging's starvation event replaces the per-check p_r give-up
+    #: (docs/llm-foraging.md, "Three decision points").
     uses_starvation = True
 
     def __init__(

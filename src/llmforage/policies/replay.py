@@ -3,7 +3,7 @@
 Each decision is looked up by ``(seed, robot, decision_index)`` -- the trial's seed, the robot, and how many
 decisions that robot has taken in the run -- which names it independently of how trials were batched. The
 recorded action, pheromone slot and wait (simulated seconds, the latency model's value) are handed back
-unchanged, so with the engine's determinism per seed (design.md, "Randomness") a replay repeats the
+unchanged, so with the engine's determinism per seed (docs/design.md, "Randomness") a replay repeats the
 recorded run exactly. Where two recorded trials share a seed (one config grid batched together) the trial
 index disambiguates. A request the log cannot answer, or one whose event differs from the recorded one, is
 a divergence and fails loudly: a replay that silently improvised would not be a replay.
@@ -31,7 +31,8 @@ class ReplayMismatchError(KeyError):
 
 class ReplayPolicy:
     name = "replay"
-    #: LLM-Foraging's starvation event replaces the per-check p_r give-up (spec/llm-foraging.md).
+    #: LLM-Foraging's starvation event replaces the per-check p_r give-up
+    #: (docs/llm-foraging.md, "Three decision points").
     uses_starvation = True
 
     def __init__(

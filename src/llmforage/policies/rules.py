@@ -34,7 +34,8 @@ from llmforage.engine.requests import Actions, DecisionBatch
 
 class RulesPolicy:
     name = "rules"
-    #: LLM-Foraging's starvation event replaces the per-check p_r give-up (spec/llm-foraging.md).
+    #: LLM-Foraging's starvation event replaces the per-check p_r give-up
+    #: (docs/llm-foraging.md, "Three decision points").
     uses_starvation = True
 
     def __init__(

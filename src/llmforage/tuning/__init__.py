@@ -5,8 +5,6 @@ The evaluation is injected: :func:`run_ga` takes an :data:`Evaluator` and never 
 nothing: the fitness picture is ``llmforage.viz.fitness.plot_fitness``.
 """
 
-import warnings
-
 from llmforage.tuning.cost import (
     PAPER_GAZEBO_HOURS,
     CostComparison,
@@ -51,18 +49,3 @@ __all__ = [
     "tune_many",
     "write_params_file",
 ]
-
-
-def __getattr__(name: str):
-    # Transitional, until the command line imports the picture from viz: the one import from a higher layer
-    # (tests/test_layers.py names it), made only when this old name is asked for.
-    if name == "plot_fitness":
-        warnings.warn(
-            "llmforage.tuning.plot_fitness moved to llmforage.viz.fitness.plot_fitness",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from llmforage.viz.fitness import plot_fitness
-
-        return plot_fitness
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
