@@ -35,7 +35,6 @@ from llmforage.decisions import (
     save_decision_log,
 )
 from llmforage.decisions.synthetic import synthetic_batch
-from llmforage.engine.cascade import cascade_actions
 from llmforage.engine.codes import ALLOWED, Action, Event, RobotState
 
 NEST = ALLOWED_NAMES[Event.POST_DEPOSIT_DECISION]
@@ -221,25 +220,42 @@ def test_parser_reads_the_action_whatever_wraps_it(lead, action, rationale, trai
 
 
 # -- fallback and infeasible ----------------------------------------------------------------------------
-def test_fallback_is_the_cpfa_cascade_row_for_row():
-    rng = np.random.default_rng(3)
-    rows = [
-        {
-            "robot": i,
-            "event": int(rng.integers(0, 3)),
-            "density": int(rng.integers(0, 9)),
-            "pheromone_count": int(rng.integers(0, 3)),
-            "fidelity": bool(rng.integers(0, 2)),
-            "p_r": float(rng.uniform(0, 0.05)),
-        }
-        for i in range(64)
-    ]
-    batch = synthetic_batch(rows, uniforms=rng.uniform(size=(64, 3)))
-    np.testing.assert_array_equal(fallback_actions(batch).action, cascade_actions(batch).action)
-    assert {Action(a) for a in fallback_actions(batch).action} >= {
-        Action.CONTINUE_SEARCH,
-        Action.RETURN_FOR_INFO,
-    }
+# The fallback's rules (decisions/fallback.py, engine/cascade.py docstrings), computed here by hand:
+# at the nest, site fidelity when f and a site are set and CDF_Pois(c; lambda_sf) > U0, else a pheromone when
+# any exists, else an uninformed search; at starvation, return when 1 - (1 - p_r)^(T_q / 0.5 s) > U1.
+# CDF_Pois(3; 4.27) = e^-4.27 (1 + 4.27 + 4.27^2/2 + 4.27^3/6) = 0.38287...; 1 - 0.999^60 = 0.05824...
+NEST_P = math.exp(-4.27) * (1 + 4.27 + 4.27**2 / 2 + 4.27**3 / 6)
+GIVE_UP_P = 1 - (1 - 0.001) ** (30.0 / 0.5)
+STARVING = Event.SEARCH_STARVATION_DECISION
+ARRIVAL = Event.CENTRAL_ZONE_ARRIVAL_DECISION
+FALLBACK_CASES = [
+    # (row, U0, U1, expected action)
+    ({"density": 3}, NEST_P - 0.01, 0.5, Action.USE_SITE_FIDELITY),
+    ({"density": 3}, NEST_P + 0.01, 0.5, Action.FOLLOW_PHEROMONE),
+    ({"density": 3, "pheromone_count": 0}, NEST_P + 0.01, 0.5, Action.UNINFORMED_SEARCH),
+    ({"density": 3, "fidelity": False}, 0.0, 0.5, Action.FOLLOW_PHEROMONE),  # f cleared by a give-up
+    ({"has_site": False, "pheromone_count": 0}, 0.0, 0.5, Action.UNINFORMED_SEARCH),
+    (
+        {"density": 3, "event": ARRIVAL},
+        NEST_P - 0.01,
+        0.5,
+        Action.USE_SITE_FIDELITY,
+    ),
+    ({"event": STARVING}, 0.0, GIVE_UP_P - 0.001, Action.RETURN_FOR_INFO),
+    ({"event": STARVING}, 0.0, GIVE_UP_P + 0.001, Action.CONTINUE_SEARCH),
+    ({"event": STARVING, "p_r": 0.0}, 0.0, 0.0, Action.CONTINUE_SEARCH),  # p_r = 0 never gives up
+    ({"event": STARVING, "p_r": 1.0}, 0.0, 0.999, Action.RETURN_FOR_INFO),
+]
+
+
+def test_fallback_follows_its_rules_on_hand_built_states():
+    rows = [dict(row, robot=i) for i, (row, *_rest) in enumerate(FALLBACK_CASES)]
+    uniforms = np.array([[u0, u1, 0.5] for _row, u0, u1, _action in FALLBACK_CASES])
+    fallback = fallback_actions(synthetic_batch(rows, uniforms=uniforms))
+    expected = [action.name for *_rest, action in FALLBACK_CASES]
+    assert [Action(a).name for a in fallback.action] == expected
+    # a pheromone answer follows the engine's roulette pick; none when there is no pheromone
+    assert fallback.pheromone.tolist() == [-1 if r.get("pheromone_count") == 0 else 0 for r in rows]
 
 
 def test_infeasible_mask_flags_pheromone_without_pheromones_and_fidelity_without_site():

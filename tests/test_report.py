@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from scipy import stats
 
 from llmforage.config.experiment import parse_experiment
+from llmforage.experiments.analysis import mann_whitney
 from llmforage.experiments.executors import make_executor
 from llmforage.experiments.sweep import run_sweep
 from llmforage.viz.report import write_report
@@ -140,13 +142,47 @@ def test_per_cell_numbers_are_recomputed_from_the_store(report):
         values = list(mine.values()) + list(base.values())
         if len(set(values)) == len(values):
             assert p == pytest.approx(_exact_p(list(mine.values()), list(base.values())))
-        else:
-            assert 0 < p <= 1
+        elif len(set(values)) == 1:
+            assert p == 1.0  # nothing to rank: no evidence either way
+        else:  # ties: scipy's normal approximation with the tie correction, the same test
+            expected = stats.mannwhitneyu(
+                list(mine.values()), list(base.values()), alternative="two-sided", method="asymptotic"
+            )
+            assert p == pytest.approx(expected.pvalue, rel=1e-12)
         lo, hi = _bootstrap(mine, base)
         assert float(row["diff_ci_low"]) == pytest.approx(lo) and float(row["diff_ci_high"]) == pytest.approx(
             hi
         )
         assert row["paired"] == "True"
+
+
+def _tied_normal_p(x: list[float], y: list[float]) -> float:
+    """Two-sided p of the normal approximation with midranks, the tie-corrected variance and the 0.5
+    continuity correction (Hollander & Wolfe, Nonparametric Statistical Methods, Sec. 4.1), by hand."""
+    pooled = sorted(x + y)
+    rank = {v: statistics.fmean(i + 1 for i, w in enumerate(pooled) if w == v) for v in set(pooled)}
+    n1, n2, n = len(x), len(y), len(x) + len(y)
+    u = sum(rank[v] for v in x) - n1 * (n1 + 1) / 2
+    ties = sum(t**3 - t for t in (pooled.count(v) for v in set(pooled)))
+    sigma = math.sqrt(n1 * n2 / 12 * ((n + 1) - ties / (n * (n - 1))))
+    z = (abs(u - n1 * n2 / 2) - 0.5) / sigma
+    return min(1.0, math.erfc(z / math.sqrt(2)))
+
+
+@pytest.mark.parametrize(
+    ("x", "y"),
+    [
+        ([12, 15, 15, 18, 20], [10, 12, 12, 14, 15]),  # ties within and across the groups
+        ([30, 30, 31, 33, 35, 35, 36], [28, 30, 30, 29, 31]),
+        ([5, 5, 5, 6], [5, 6, 6, 6]),
+    ],
+)
+def test_mann_whitney_with_ties_is_scipys_tie_corrected_test(x, y):
+    u, p = mann_whitney(x, y)
+    expected = stats.mannwhitneyu(x, y, alternative="two-sided", method="asymptotic")
+    assert u == _u(x, y) == expected.statistic
+    assert p == pytest.approx(expected.pvalue, rel=1e-12)
+    assert p == pytest.approx(_tied_normal_p(x, y), rel=1e-9)
 
 
 def test_headline_and_team_size_check_are_recomputed(report):

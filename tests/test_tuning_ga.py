@@ -201,9 +201,25 @@ def test_ga_improves_a_synthetic_fitness(seed):
 
 
 def test_best_params_is_the_best_of_the_last_generation():
-    result = run_ga(small(), noisy_quadratic)
+    # the last generation as the evaluator saw it: its genomes and the deposits it returned for them
+    seen = []
+
+    def evaluator(genomes, seeds):
+        # the first generation scores far above the rest, so the best ever seen is not the answer
+        deposits = noisy_quadratic(genomes, seeds) + (1000.0 if not seen else 0.0)
+        seen.append((np.array(genomes), deposits.copy()))
+        return deposits
+
+    result = run_ga(small(), evaluator)
+    assert len(seen) == small().generations
+    genomes, deposits = seen[-1]
+    fitness = deposits.mean(axis=1)
+    best = int(np.argmax(fitness))
     assert isinstance(result.best_params, CPFAParams)
-    assert result.best_fitness == result.best_fitness_by_generation[-1]
+    np.testing.assert_allclose(result.best_params.as_array(), genomes[best])
+    assert result.best_fitness == pytest.approx(fitness[best])
+    assert result.mean_fitness_by_generation[-1] == pytest.approx(fitness.mean())
+    assert max(result.best_fitness_by_generation) > result.best_fitness + 500
 
 
 def test_elite_is_carried_and_re_evaluated():

@@ -22,6 +22,7 @@ from llmforage.decisions.observation import (
     Observation,
     PheromoneSummary,
     Point,
+    check_batch,
     observations_from_batch,
     robot_id,
 )
@@ -58,6 +59,7 @@ __all__ = [
     "Point",
     "answer_schema",
     "build_prompt",
+    "check_batch",
     "choice_labels",
     "decision_seed",
     "fallback_actions",

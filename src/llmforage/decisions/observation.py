@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from llmforage.engine.codes import ALLOWED, Action, Event, RobotState
 from llmforage.engine.requests import DecisionBatch
 
@@ -132,12 +134,30 @@ def allowed_for(event: Event, has_site: bool, pheromones: int, whitelist: str = 
     return tuple(n for n in names if n not in infeasible)
 
 
+def check_batch(batch: DecisionBatch) -> None:
+    """Refuse a batch no engine makes: columns of different lengths, or a row whose event is no decision
+    point. A policy calls it before answering, so bad input fails with a message, not a silent answer."""
+    rows = len(batch)
+    for name, value in batch.__dict__.items():
+        if isinstance(value, np.ndarray) and value.shape[0] != rows:
+            raise ValueError(f"decision batch column {name!r} has {value.shape[0]} rows, 'trial' has {rows}")
+    known = [int(e) for e in Event]
+    unknown = ~np.isin(batch.event, known)
+    if unknown.any():
+        row = int(np.flatnonzero(unknown)[0])
+        raise ValueError(
+            f"decision batch row {row}: event code {int(batch.event[row])} is no decision event "
+            f"(known: {', '.join(f'{int(e)} {e.name}' for e in Event)})"
+        )
+
+
 def observations_from_batch(batch: DecisionBatch, whitelist: str = "paper") -> list[Observation]:
     """One :class:`Observation` per row of ``batch``, in row order, offering the ``whitelist``'s actions.
 
     Columns are converted to Python lists once (``tolist``) so building K observations costs K small
     object constructions, not K x 25 numpy scalar look-ups.
     """
+    check_batch(batch)
     columns = {
         name: getattr(batch, name).tolist()
         for name in (

@@ -6,6 +6,7 @@ configuration turns starvation on; then it answers with the vanilla give-up odds
 
 from __future__ import annotations
 
+from llmforage.decisions.observation import check_batch
 from llmforage.engine.cascade import cascade_actions
 from llmforage.engine.requests import Actions, DecisionBatch
 
@@ -15,4 +16,5 @@ class CPFAPolicy:
     uses_starvation = False
 
     def decide(self, batch: DecisionBatch) -> Actions:
+        check_batch(batch)
         return cascade_actions(batch)

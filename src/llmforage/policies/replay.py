@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from llmforage.decisions import DecisionCounter, DecisionRecord, load_decision_log
+from llmforage.decisions import DecisionCounter, DecisionRecord, check_batch, load_decision_log
 from llmforage.engine.codes import Action, Event
 from llmforage.engine.requests import Actions, DecisionBatch
 
@@ -71,6 +71,7 @@ class ReplayPolicy:
         )
 
     def decide(self, batch: DecisionBatch) -> Actions:
+        check_batch(batch)
         indices = self._counter.assign(batch)
         action = np.empty(len(batch), dtype=np.int8)
         pheromone = np.empty(len(batch), dtype=np.int64)
