@@ -17,6 +17,13 @@ policy's fallback counts with the faults one for one:
 The server stops itself after ``max_requests`` requests or ``max_seconds`` seconds, whichever comes first,
 so a test that goes wrong cannot hang on it (and ``max_requests`` kills it mid-run on purpose).
 
+Every request body is first checked against the ``openai`` SDK's own request types (its TypedDicts, read
+strictly: no unknown field, no wrong type), as OpenAI's API checks it; a body the API would refuse gets its
+HTTP 400 ``invalid_request_error`` and is kept in ``rejected``.  Chat requests may also carry the
+``json_object`` + ``schema`` extension of llama.cpp's and vLLM's servers (OpenAI-compatible servers take
+it).  ``responses_example`` is a Responses API body to answer with instead of the server's own (its message
+text replaced by the answer), so a test can serve the documented examples.
+
 ``refuse_formats`` maps a wire format (``json_schema``, ``json_object+schema``, ``json_object``, ``text``)
 to the HTTP status a request in that format gets, as servers that do not take it answer (llama.cpp's
 server: 500 for json_schema); ``echo_key`` makes error messages repeat the request's Authorization header,
@@ -26,6 +33,7 @@ as some proxies do.  :class:`NonLLMServer` is an HTTP server that is no LLM at a
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 import json
 import socket
@@ -111,6 +119,7 @@ class LoopbackLLMServer:
         model: str = "loopback-model",
         refuse_formats: Mapping[str, int] | None = None,
         echo_key: bool = False,
+        responses_example: Mapping[str, Any] | None = None,
     ) -> None:
         self.plan = plan or FaultPlan()
         self.answer = answer
@@ -120,8 +129,10 @@ class LoopbackLLMServer:
         self.model = model
         self.refuse_formats = dict(refuse_formats or {})
         self.echo_key = echo_key
+        self.responses_example = responses_example
         self.injected: Counter[str] = Counter()
         self.requests: list[dict[str, Any]] = []  # {"path", "body", "robot_id", "fault"}
+        self.rejected: list[dict[str, Any]] = []  # {"path", "body", "errors"}: bodies the API would refuse
         self._lock = threading.Lock()
         self._stopping = threading.Event()
         self._httpd: ThreadingHTTPServer | None = None
@@ -193,6 +204,50 @@ class LoopbackLLMServer:
     def received(self, robot_id: str) -> list[dict[str, Any]]:
         """The observations the server received from one robot, in arrival order."""
         return [_observation_of(r["body"]) for r in self.requests if r["robot_id"] == robot_id]
+
+
+@functools.cache
+def _request_type(path: str) -> Any:
+    """The SDK's request type of an endpoint, read strictly (the API refuses unknown fields)."""
+    from openai.types.chat.completion_create_params import CompletionCreateParamsNonStreaming
+    from openai.types.responses.response_create_params import ResponseCreateParamsNonStreaming
+    from pydantic import ConfigDict, TypeAdapter
+
+    params = {
+        "/v1/responses": ResponseCreateParamsNonStreaming,
+        "/v1/chat/completions": CompletionCreateParamsNonStreaming,
+    }[path]
+    # a TypedDict takes no config of its own; inside a list it inherits the adapter's
+    return TypeAdapter(list[params], config=ConfigDict(extra="forbid", strict=True))
+
+
+def request_errors(path: str, body: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """What OpenAI's API would refuse in ``body`` (by the SDK's request types): ``[]`` for a good body,
+    else errors shaped as the API's (``message``, ``param``, ``code``)."""
+    from pydantic import ValidationError
+
+    if path not in ("/v1/responses", "/v1/chat/completions"):
+        return []
+    checked = dict(body)
+    response_format = checked.get("response_format")
+    if isinstance(response_format, dict) and response_format.get("type") == "json_object":
+        # llama.cpp's and vLLM's json_object + schema: an extension of OpenAI-compatible servers
+        checked["response_format"] = {k: v for k, v in response_format.items() if k != "schema"}
+    if "model" not in checked:
+        return [{"message": "Missing required parameter: 'model'.", "param": "model", "code": "missing"}]
+    try:
+        _request_type(path).validate_python([checked])
+    except ValidationError as error:
+        out = []
+        for problem in error.errors():
+            param = ".".join(str(part) for part in problem["loc"][1:])
+            if problem["type"] == "extra_forbidden":
+                message, code = f"Unknown parameter: '{param}'.", "unknown_parameter"
+            else:
+                message, code = f"Invalid value for '{param}': {problem['msg']}.", "invalid_value"
+            out.append({"message": message, "param": param, "code": code})
+        return out
+    return []
 
 
 def wire_format(body: Mapping[str, Any]) -> str:
@@ -349,6 +404,12 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(404, {"error": {"message": f"no route {self.path}", "type": "invalid_request_error"}})
             return
         owner = self.owner
+        errors = request_errors(self.path, body)
+        if errors:
+            with owner._lock:
+                owner.rejected.append({"path": self.path, "body": body, "errors": errors})
+            self._send(400, {"error": {**errors[0], "type": "invalid_request_error"}})
+            return
         refused = owner.refuse_formats.get(wire_format(body))
         if refused is not None:
             message = f"response_format {wire_format(body)} is not supported"
@@ -373,7 +434,9 @@ class _Handler(BaseHTTPRequestHandler):
             return
         text = owner.answer_text(fault, observation)
         prompt_tokens = _tokens(json.dumps(body.get("input") or body.get("messages")))
-        if self.path == "/v1/responses":
+        if self.path == "/v1/responses" and owner.responses_example is not None:
+            payload = _with_answer(owner.responses_example, text)
+        elif self.path == "/v1/responses":
             payload = _responses_payload(body, text, prompt_tokens, owner.model)
         else:
             payload = _chat_payload(body, text, prompt_tokens, owner.model)
@@ -413,12 +476,24 @@ def _responses_payload(body: Mapping[str, Any], text: str, prompt_tokens: int, m
         "tools": [],
         "usage": {
             "input_tokens": prompt_tokens,
-            "input_tokens_details": {"cached_tokens": 0},
+            # every field the SDK's ResponseUsage requires (cache_write_tokens included)
+            "input_tokens_details": {"cached_tokens": 0, "cache_write_tokens": 0},
             "output_tokens": output_tokens,
             "output_tokens_details": {"reasoning_tokens": 0},
             "total_tokens": prompt_tokens + output_tokens,
         },
     }
+
+
+def _with_answer(example: Mapping[str, Any], text: str) -> dict[str, Any]:
+    """``example`` with the text of its message's output_text part replaced by ``text``."""
+    payload = json.loads(json.dumps(example))
+    for item in payload["output"]:
+        parts = (item.get("content") or []) if item["type"] == "message" else []
+        for part in parts:
+            if part["type"] == "output_text":
+                part["text"] = text
+    return payload
 
 
 def _chat_payload(body: Mapping[str, Any], text: str, prompt_tokens: int, model: str) -> dict[str, Any]:

@@ -219,8 +219,13 @@ def test_every_llm_run_stores_the_quick_probe_verdict(backend):
     assert verdict["method"] == "logits" and verdict["calls"] == 6 and verdict["failures"] == 0
     assert verdict["prompt_version"] == COMPACT_VERSION
     assert set(verdict["tv"]) == {"resource_density", "pheromone_count", "search_time"}
-    assert verdict["verdict"] == ("insensitive" if verdict["insensitive"] else "reacts")
-    assert verdict["insensitive"] == all(tv < verdict["threshold"] for tv in verdict["tv"].values())
+    # the shipped model's measured verdict (README, "Every LLM run stores a quick probe verdict"): it reacts
+    # to the pheromone count only; density and search time move its choice by less than the threshold
+    assert verdict["verdict"] == "reacts" and verdict["insensitive"] is False
+    assert verdict["unresponsive_factors"] == ["resource_density", "search_time"]
+    assert verdict["tv"] == pytest.approx(
+        {"resource_density": 0.0233, "pheromone_count": 0.154, "search_time": 0.0168}, abs=0.01
+    )
 
 
 def test_the_cli_refuses_a_bad_whitelist_with_exit_2_and_runs_with_a_good_one(tmp_path):
