@@ -160,11 +160,12 @@ def test_probe_uses_the_embedded_models_probabilities(logits_backend):
             direct = logits_backend(robot_id).complete(request).action_probs
             assert found[f"p_{side}"] == pytest.approx(direct, abs=1e-4), (factor.name, side)
         assert found["tv"] == pytest.approx(total_variation(found["p_low"], found["p_high"]))
-    # the shipped model's measured sensitivities in the v1 form (README): density moves it most
+    # the shipped model's measured sensitivities in the v1 form (README): only pheromones move it
     assert {name: f["tv"] for name, f in report["factors"].items()} == pytest.approx(
-        {"resource_density": 0.5, "pheromone_count": 0.135, "search_time": 0.044}, abs=0.01
+        {"resource_density": 0.021, "pheromone_count": 0.135, "search_time": 0.044}, abs=0.01
     )
-    assert report["insensitive"] is False and report["unresponsive_factors"] == ["search_time"]
+    assert report["insensitive"] is False
+    assert report["unresponsive_factors"] == ["resource_density", "search_time"]
 
 
 def test_logits_mode_can_add_a_generated_rationale():

@@ -46,6 +46,16 @@ def _box_pixels(path, colour: str) -> int:
     return int((np.abs(img - face).max(axis=2) < 8).sum())
 
 
+def _box_columns(path, colour: str) -> int:
+    """How many boxes of ``colour`` stand side by side in the panels (below the legend): runs of image
+    columns holding its face colour."""
+    img = np.asarray(Image.open(path).convert("RGB")).astype(float)
+    img = img[int(0.12 * img.shape[0]) :]
+    face = 0.8 * np.array(to_rgb(colour)) * 255 + 0.2 * 255
+    columns = ((np.abs(img - face).max(axis=2) < 8).sum(axis=0) > 3).astype(int)
+    return int((np.diff(np.concatenate([[0], columns])) == 1).sum())
+
+
 def test_full_grid_boxplot(tmp_path):
     rows = _grid_rows()
     assert len({(r["distribution"], r["robots"], r["arena"]) for r in rows}) == 36
@@ -70,8 +80,20 @@ def test_single_cell_boxplot_one_box_per_policy(tmp_path):
 
 
 def test_partial_grid_and_bad_rows(tmp_path):
-    rows = [r for r in _grid_rows(2) if r["distribution"] == "powerlaw" and r["robots"] in (4, 10)]
-    assert boxplot_comparison(rows, tmp_path / "part.png").stat().st_size > 0
+    rows = [
+        {"policy": policy, "distribution": "powerlaw", "robots": robots, "arena": arena, "deposited": d}
+        for robots in (4, 10)
+        for arena in PAPER_ARENAS
+        for policy, base in (("cpfa", 20 + robots * arena), ("llm", 40 + robots * arena))
+        for d in (base - 8, base - 3, base, base + 4, base + 9)
+    ]
+    path = boxplot_comparison(rows, tmp_path / "part.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    with Image.open(path) as img:
+        assert img.width < img.height  # one panel: the one distribution given
+    # one box per policy for each of the 2 team sizes x 3 arenas given, none for the cells left out
+    assert _box_columns(path, BLUE) == _box_columns(path, ORANGE) == 6
+    assert _box_pixels(path, GREEN) == 0
     with pytest.raises(ValueError, match="deposited"):
         boxplot_comparison(
             [{"policy": "llm", "distribution": "random", "robots": 4, "arena": 6}], tmp_path / "x"
