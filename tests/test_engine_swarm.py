@@ -250,7 +250,14 @@ def test_swarm_presets():
 def test_swarm_1k_runs_and_forages():
     cfg = swarm_preset("swarm-1k", duration=300.0)
     (result,) = Simulation(cfg, [5]).run(CPFAPolicy())
-    assert result.deposited > 0
+    # every item is somewhere: at the nest, still out, or held; the nest's count is its robots' deposits
+    assert result.deposited + result.remaining + result.carried == cfg.resources.count
+    assert sum(result.deposits_by_robot) == result.deposited and len(result.deposits_by_robot) == 1_000
+    assert result.carried <= cfg.trial.robots
+    # the swarm forages: hundreds of items picked up in 300 s (413 held, 4 home for seed 5: the crowd at the
+    # one nest holds the carriers back, README "swarm"), trails laid for what was brought home
+    assert result.deposited > 0 and result.deposited + result.carried >= 200
+    assert result.pheromones_laid > 0
 
 
 def test_start_nest_is_the_reference_rule_and_edge_starts_on_edge_targets():

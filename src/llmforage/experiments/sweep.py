@@ -42,6 +42,7 @@ from llmforage.config import (
 from llmforage.config.experiment import LoadedExperiment
 from llmforage.engine.jit import kernel_source_hash
 from llmforage.experiments.executors import Executor
+from llmforage.experiments.runner import terminate_on_sigterm
 from llmforage.experiments.store import ResultsStore
 from llmforage.experiments.tasks import Task, llm_backend_options
 
@@ -258,25 +259,28 @@ def run_sweep(
         done, failed, tasks_failed = done_before, 0, 0
         if progress is not None:
             progress(done, total, failed)
-        for result in executor.run(tasks):
-            store.write_task(result)
-            journal = journal_dir / _task_file(result.task)
-            if journal.exists():
-                journal.unlink()
-            if result.status == "ok":
-                done += len(result.seeds)
-            else:
-                failed += len(result.seeds)
-                tasks_failed += 1
-            if progress is not None:
-                progress(done, total, failed)
-            if result.stop is not None:
-                from llmforage.llm.base import CircuitOpenError
+        # SIGTERM stops the sweep as Ctrl-C does (runner.Terminated is a KeyboardInterrupt): the tasks
+        # written so far stay in the store, its owner closes the executor, and a rerun resumes
+        with terminate_on_sigterm():
+            for result in executor.run(tasks):
+                store.write_task(result)
+                journal = journal_dir / _task_file(result.task)
+                if journal.exists():
+                    journal.unlink()
+                if result.status == "ok":
+                    done += len(result.seeds)
+                else:
+                    failed += len(result.seeds)
+                    tasks_failed += 1
+                if progress is not None:
+                    progress(done, total, failed)
+                if result.stop is not None:
+                    from llmforage.llm.base import CircuitOpenError
 
-                raise CircuitOpenError(
-                    f"task {result.task} ({result.policy}): {result.stop}. The sweep stopped; its finished "
-                    f"tasks are in {store_path}: run it again once the endpoint answers"
-                )
+                    raise CircuitOpenError(
+                        f"task {result.task} ({result.policy}): {result.stop}. The sweep stopped; its "
+                        f"finished tasks are in {store_path}: run it again once the endpoint answers"
+                    )
         if journal_dir.is_dir() and not any(journal_dir.iterdir()):
             journal_dir.rmdir()
     return SweepSummary(

@@ -1,0 +1,233 @@
+"""The ``llmforage`` command end to end, as a user runs it: a subprocess per command (whatever module the
+command lives in), checked by what it leaves behind -- the results store, the Parquet files, the GA's
+checkpoint -- not by its output alone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+#: The ``llmforage`` console script, run by the interpreter of these tests (pyproject: llmforage.cli:main).
+COMMAND = (sys.executable, "-c", "from llmforage.cli import main; main()")
+
+#: One cell, two policies, four trials of 60 s each: a sweep of 8 trials (a few seconds once compiled).
+EXPERIMENT = """
+[experiment]
+name = "cli-integration"
+trials = {trials}
+duration = {duration}
+base_seed = 3
+
+[grid]
+robots = {robots}
+arenas = [6.0]
+distributions = ["powerlaw"]
+
+[[policies]]
+name = "GA-CPFA"
+kind = "cpfa"
+
+[[policies]]
+name = "rules"
+kind = "rules"
+"""
+
+
+def llmforage(*args: str, check: bool = True, timeout: float = 600, **popen) -> subprocess.CompletedProcess:
+    """``llmforage ARGS`` in a fresh interpreter, this checkout's package first."""
+    result = subprocess.run(
+        [*COMMAND, *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=_env(),
+        **popen,
+    )
+    if check and result.returncode != 0:
+        raise AssertionError(
+            f"llmforage {' '.join(args)} -> {result.returncode}\n{result.stdout}\n{result.stderr}"
+        )
+    return result
+
+
+def _env() -> dict[str, str]:
+    path = os.environ.get("PYTHONPATH", "")
+    return {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{path}" if path else str(SRC)}
+
+
+def experiment(tmp_path: Path, trials: int = 4, duration: float = 60.0, robots: tuple = (4,)) -> Path:
+    path = tmp_path / "exp.toml"
+    path.write_text(EXPERIMENT.format(trials=trials, duration=duration, robots=list(robots)))
+    return path
+
+
+def trials_of(store: Path) -> dict[tuple, tuple[int, int, int]]:
+    with sqlite3.connect(store) as db:
+        rows = db.execute(
+            "SELECT cell, policy, seed, deposited, remaining, carried FROM trials WHERE status = 'ok'"
+        ).fetchall()
+    return {(cell, policy, seed): tuple(counts) for cell, policy, seed, *counts in rows}
+
+
+# -- export: the Parquet files hold the store's values ---------------------------------------------------
+def test_exported_parquet_holds_the_stores_values(tmp_path):
+    store = tmp_path / "runs.sqlite"
+    llmforage("sweep", str(experiment(tmp_path, trials=2)), "--store", str(store), "--executor", "inline")
+    out = tmp_path / "parquet"
+    llmforage("export", str(store), "--out", str(out))
+    with sqlite3.connect(store) as db:
+        db.row_factory = sqlite3.Row
+        expected = [dict(r) for r in db.execute("SELECT * FROM trials ORDER BY id")]
+        cells = [dict(r) for r in db.execute("SELECT * FROM cells ORDER BY cell")]
+    assert len(expected) == 4 and all(r["status"] == "ok" for r in expected)
+    trials = pq.read_table(out / "trials.parquet").to_pylist()
+    assert sorted(trials, key=lambda r: r["id"]) == expected  # every column, value for value
+    assert pq.read_table(out / "cells.parquet").to_pylist() == cells
+    assert {r["policy"] for r in trials} == {"GA-CPFA", "rules"}
+    assert all(r["deposited"] + r["remaining"] + r["carried"] == r["items"] for r in trials)
+
+
+# -- sweep under SIGTERM: stops, keeps what finished, resumes ---------------------------------------------
+@pytest.mark.slow
+def test_sigterm_during_a_sweep_keeps_the_finished_trials_and_a_rerun_resumes(tmp_path):
+    # 4 cells x 2 policies: 8 tasks of 3 trials, so that the signal comes while tasks are left
+    spec = experiment(tmp_path, trials=3, duration=300.0, robots=(3, 4, 5, 6))
+    whole = tmp_path / "whole.sqlite"
+    llmforage("sweep", str(spec), "--store", str(whole), "--executor", "inline")
+    reference = trials_of(whole)
+    assert len(reference) == 24
+
+    store = tmp_path / "stopped.sqlite"
+    sweep = subprocess.Popen(
+        [*COMMAND, "sweep", str(spec), "--store", str(store), "--workers", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and sweep.poll() is None:
+            if store.exists() and _done_tasks(store) >= 1:
+                break
+            time.sleep(0.2)
+        assert sweep.poll() is None, "the sweep ended before it could be stopped"
+        sweep.send_signal(signal.SIGTERM)
+        _out, err = sweep.communicate(timeout=60)
+    finally:
+        if sweep.poll() is None:
+            sweep.kill()
+    # stopped, not killed: the main process ends (its workers too: communicate() sees their pipes close)
+    assert sweep.returncode not in (0, -signal.SIGTERM), err
+    kept = trials_of(store)
+    assert 0 < len(kept) < 24
+    assert all(reference[key] == value for key, value in kept.items())  # finished trials are whole
+    with sqlite3.connect(store) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    rerun = llmforage("sweep", str(spec), "--store", str(store), "--executor", "inline", "--json")
+    assert trials_of(store) == reference
+    summary = json.loads(rerun.stdout)
+    assert summary, rerun.stdout
+
+
+def _done_tasks(store: Path) -> int:
+    try:
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=0.1) as db:
+            return db.execute("SELECT COUNT(*) FROM tasks WHERE status = 'ok'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+# -- sweep --executor ray --ray-address: a running local head ---------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.fixture
+def ray_head(tmp_path):
+    ray = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    env = {**_env(), "RAY_USAGE_STATS_ENABLED": "0"}
+    temp = tmp_path / "ray"  # the head's logs and sockets, removed with the test's folder
+    start = [ray, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "1"]
+    start += ["--include-dashboard", "false", "--temp-dir", str(temp), "--disable-usage-stats"]
+    subprocess.run(start, check=True, capture_output=True, text=True, timeout=180, env=env)
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, timeout=120, env=env)
+
+
+@pytest.mark.slow
+def test_sweep_on_a_running_ray_head(tmp_path, ray_head):
+    spec = experiment(tmp_path, trials=2, duration=60.0)
+    inline = tmp_path / "inline.sqlite"
+    llmforage("sweep", str(spec), "--store", str(inline), "--executor", "inline")
+    store = tmp_path / "ray.sqlite"
+    result = llmforage(
+        "sweep", str(spec), "--store", str(store), "--executor", "ray", "--ray-address", ray_head, "--json"
+    )
+    assert trials_of(store) == trials_of(inline) and len(trials_of(store)) == 4, result.stdout
+    with sqlite3.connect(store) as db:
+        executor = db.execute("SELECT value FROM meta WHERE key = 'executor'").fetchone()
+    assert executor is None or "ray" in executor[0]
+
+
+# -- tune --resume: a stopped GA continues to the same result ---------------------------------------------
+GA = ("--population", "4", "--generations", "4", "--trials", "1", "--duration", "60", "--seed", "5")
+GA += ("--robots", "4", "--arena", "6")
+
+
+@pytest.mark.slow
+def test_tune_resume_continues_a_stopped_run_to_the_same_result(tmp_path):
+    whole = tmp_path / "whole"
+    llmforage("tune", *GA, "--out", str(whole))
+    stopped = tmp_path / "stopped"
+    checkpoint = tmp_path / "ga.ckpt"
+    tune = subprocess.Popen(
+        [*COMMAND, "tune", *GA, "--out", str(stopped), "--checkpoint", str(checkpoint)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and tune.poll() is None and not checkpoint.exists():
+            time.sleep(0.1)
+        assert tune.poll() is None, "the GA ended before it could be stopped"
+        tune.send_signal(signal.SIGINT)
+        tune.communicate(timeout=120)
+    finally:
+        if tune.poll() is None:
+            tune.kill()
+    assert tune.returncode != 0 and checkpoint.exists()
+    assert not (stopped / "ga_cpfa.toml").exists()  # a stopped GA writes no parameters
+    llmforage("tune", *GA, "--out", str(stopped), "--checkpoint", str(checkpoint), "--resume")
+    resumed, uninterrupted = _ga_numbers(stopped), _ga_numbers(whole)
+    assert resumed == uninterrupted and resumed["provenance"]["complete"] is True
+    assert len(resumed["provenance"]["best_fitness_by_generation"]) == 4
+
+
+def _ga_numbers(folder: Path) -> dict:
+    """The tuned parameters and the GA's history, without the clock (wall time, date)."""
+    document = tomllib.loads((folder / "ga_cpfa.toml").read_text())
+    for clock in ("created", "wall_time_s"):
+        document["provenance"].pop(clock)
+    return document
