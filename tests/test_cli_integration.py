@@ -5,14 +5,17 @@ checkpoint -- not by its output alone.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import pickle
 import shutil
 import signal
 import socket
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -86,7 +89,8 @@ def trials_of(store: Path) -> dict[tuple, tuple[int, int, int]]:
 # -- export: the Parquet files hold the store's values ---------------------------------------------------
 def test_exported_parquet_holds_the_stores_values(tmp_path):
     store = tmp_path / "runs.sqlite"
-    llmforage("sweep", str(experiment(tmp_path, trials=2)), "--store", str(store), "--executor", "inline")
+    spec = experiment(tmp_path, trials=2, duration=300.0)
+    llmforage("sweep", str(spec), "--store", str(store), "--executor", "inline")
     out = tmp_path / "parquet"
     llmforage("export", str(store), "--out", str(out))
     with sqlite3.connect(store) as db:
@@ -99,6 +103,7 @@ def test_exported_parquet_holds_the_stores_values(tmp_path):
     assert pq.read_table(out / "cells.parquet").to_pylist() == cells
     assert {r["policy"] for r in trials} == {"GA-CPFA", "rules"}
     assert all(r["deposited"] + r["remaining"] + r["carried"] == r["items"] for r in trials)
+    assert all(r["deposited"] > 0 for r in trials)  # values that a lost column would show
 
 
 # -- sweep under SIGTERM: stops, keeps what finished, resumes ---------------------------------------------
@@ -159,47 +164,71 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+def _end_processes_naming(folder: Path) -> None:
+    """SIGTERM, then SIGKILL, every process whose command line names ``folder`` (Linux: /proc)."""
+
+    def naming() -> list[int]:
+        pids = []
+        for entry in Path("/proc").iterdir():
+            with contextlib.suppress(OSError):
+                if entry.name.isdigit() and str(folder).encode() in (entry / "cmdline").read_bytes():
+                    pids.append(int(entry.name))
+        return pids
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in naming():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + 15
+        while naming() and time.monotonic() < deadline:
+            time.sleep(0.2)
+
+
 @pytest.fixture
-def ray_head(tmp_path):
+def ray_head():
+    """A Ray head of one CPU on a free loopback port, stopped afterwards: only its own processes (those
+    with its temp folder on their command line) are ended, never another Ray on the machine."""
     ray = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
     port = _free_port()
-    env = {**_env(), "RAY_USAGE_STATS_ENABLED": "0"}
-    temp = tmp_path / "ray"  # the head's logs and sockets, removed with the test's folder
+    temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths must fit 107 bytes
     start = [ray, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "1"]
     start += ["--include-dashboard", "false", "--temp-dir", str(temp), "--disable-usage-stats"]
-    subprocess.run(start, check=True, capture_output=True, text=True, timeout=180, env=env)
+    env = {**_env(), "RAY_USAGE_STATS_ENABLED": "0"}
     try:
-        yield f"127.0.0.1:{port}"
+        started = subprocess.run(start, capture_output=True, text=True, timeout=180, env=env)
+        assert started.returncode == 0, started.stdout + started.stderr
+        yield f"127.0.0.1:{port}", temp
     finally:
-        subprocess.run([ray, "stop", "--force"], capture_output=True, timeout=120, env=env)
+        _end_processes_naming(temp)
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 @pytest.mark.slow
 def test_sweep_on_a_running_ray_head(tmp_path, ray_head):
+    address, head_folder = ray_head
     spec = experiment(tmp_path, trials=2, duration=60.0)
     inline = tmp_path / "inline.sqlite"
     llmforage("sweep", str(spec), "--store", str(inline), "--executor", "inline")
     store = tmp_path / "ray.sqlite"
     result = llmforage(
-        "sweep", str(spec), "--store", str(store), "--executor", "ray", "--ray-address", ray_head, "--json"
+        "sweep", str(spec), "--store", str(store), "--executor", "ray", "--ray-address", address, "--json"
     )
     assert trials_of(store) == trials_of(inline) and len(trials_of(store)) == 4, result.stdout
-    with sqlite3.connect(store) as db:
-        executor = db.execute("SELECT value FROM meta WHERE key = 'executor'").fetchone()
-    assert executor is None or "ray" in executor[0]
+    # the sweep was a driver of that head (its log is in the head's session), not of a Ray of its own
+    assert list(head_folder.glob("session_*/logs/python-core-driver-*")), sorted(head_folder.rglob("*.log"))
 
 
-# -- tune --resume: a stopped GA continues to the same result ---------------------------------------------
+# -- tune --resume: a stopped GA continues where it stopped ----------------------------------------------
 GA = ("--population", "4", "--generations", "4", "--trials", "1", "--duration", "60", "--seed", "5")
 GA += ("--robots", "4", "--arena", "6")
+MARK = 12345.0  # written into the checkpoint's history: only a run that continued from it can report it
 
 
 @pytest.mark.slow
-def test_tune_resume_continues_a_stopped_run_to_the_same_result(tmp_path):
-    whole = tmp_path / "whole"
-    llmforage("tune", *GA, "--out", str(whole))
-    stopped = tmp_path / "stopped"
-    checkpoint = tmp_path / "ga.ckpt"
+def test_tune_resume_continues_a_stopped_run(tmp_path):
+    from llmforage.tuning.ga import load_checkpoint
+
+    stopped, checkpoint = tmp_path / "stopped", tmp_path / "ga.ckpt"
     tune = subprocess.Popen(
         [*COMMAND, "tune", *GA, "--out", str(stopped), "--checkpoint", str(checkpoint)],
         stdout=subprocess.PIPE,
@@ -217,12 +246,25 @@ def test_tune_resume_continues_a_stopped_run_to_the_same_result(tmp_path):
     finally:
         if tune.poll() is None:
             tune.kill()
-    assert tune.returncode != 0 and checkpoint.exists()
-    assert not (stopped / "ga_cpfa.toml").exists()  # a stopped GA writes no parameters
+    assert tune.returncode != 0 and not (stopped / "ga_cpfa.toml").exists()  # a stopped GA writes none
+    saved = load_checkpoint(checkpoint)
+    done = len(saved["history"].best)
+    assert 1 <= done < 4
+    saved["history"].best[0] = MARK
+    checkpoint.write_bytes(pickle.dumps(saved))
+
     llmforage("tune", *GA, "--out", str(stopped), "--checkpoint", str(checkpoint), "--resume")
+    whole = tmp_path / "whole"
+    llmforage("tune", *GA, "--out", str(whole))
     resumed, uninterrupted = _ga_numbers(stopped), _ga_numbers(whole)
-    assert resumed == uninterrupted and resumed["provenance"]["complete"] is True
-    assert len(resumed["provenance"]["best_fitness_by_generation"]) == 4
+    # the resumed run kept the checkpoint's history (a fresh start would have scored generation 1 anew) ...
+    history = resumed["provenance"]["best_fitness_by_generation"]
+    assert history[0] == MARK and len(history) == 4 and resumed["provenance"]["complete"] is True
+    # ... and went on exactly as the run that was never stopped
+    assert history[1:] == uninterrupted["provenance"]["best_fitness_by_generation"][1:]
+    assert resumed["params"] == uninterrupted["params"]
+    for key in ("best_genome_by_generation", "trial_seeds_by_generation", "mean_fitness_by_generation"):
+        assert resumed["provenance"][key] == uninterrupted["provenance"][key]
 
 
 def _ga_numbers(folder: Path) -> dict:
