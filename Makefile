@@ -36,19 +36,28 @@ $(VENV)/.dev: $(VENV)/.embedded
 	touch $@
 
 # The browser test (tests/test_viz_browser.py) drives Debian's Chromium through playwright's Python driver
-# (the dev extra); playwright's own browser download is never used.  Chromium is installed with apt-get when
-# it is missing and this runs as root; otherwise the test is skipped and says why.
+# (the dev extra; playwright's own browser download is never used), and the viewer's JavaScript tests
+# (test_viz_pictures, test_viz_watch) run it in Debian's nodejs.  Both are installed with apt-get when missing
+# and this runs as root.  Otherwise those tests are skipped and say why -- except under CI (CI set, as
+# .ci/run does), where a missing one is an error here and a failure in the tests.
 CHROMIUM ?= /usr/bin/chromium
+NODE ?= /usr/bin/node
 browser:
-	@if [ -x $(CHROMIUM) ]; then :; \
+	@missing=""; \
+	[ -x $(CHROMIUM) ] || missing="$$missing chromium"; \
+	[ -x $(NODE) ] || command -v node >/dev/null 2>&1 || missing="$$missing nodejs"; \
+	if [ -z "$$missing" ]; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-		echo "installing Debian's chromium for the browser test"; \
+		echo "installing Debian's$$missing for the browser and viewer-JavaScript tests"; \
 		export DEBIAN_FRONTEND=noninteractive; \
-		apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1 \
-		|| { apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium >/dev/null; } \
-		|| echo "WARNING: could not install chromium: the browser test will be skipped"; \
+		apt-get install -y -qq --no-install-recommends $$missing >/dev/null 2>&1 \
+		|| { apt-get update -qq && apt-get install -y -qq --no-install-recommends $$missing >/dev/null; } \
+		|| { echo "could not install$$missing"; [ -z "$$CI" ] || exit 1; \
+		     echo "WARNING: the browser and viewer-JavaScript tests will be skipped"; }; \
+	elif [ -n "$$CI" ]; then \
+		echo "CI: missing$$missing and not root (cannot apt-get install it)"; exit 1; \
 	else \
-		echo "WARNING: $(CHROMIUM) is missing and this is not root: the browser test will be skipped"; \
+		echo "WARNING: missing$$missing and this is not root: the tests that need it will be skipped"; \
 	fi
 
 demo: $(VENV)/.embedded

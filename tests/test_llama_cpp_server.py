@@ -14,11 +14,13 @@ import sys
 
 import pytest
 
-pytest.importorskip(
-    "llama_cpp.server.app", reason="llama.cpp's server needs the dev extra's fastapi, uvicorn"
-)
-
 from llama_server import LlamaServer
+from needs import need_module
+
+# the dev set-up has it: skipped without it, a failure under CI (tests/needs.py)
+need_module(
+    "llama_cpp.server.app", "llama.cpp's server needs llama-cpp-python and the dev extra's fastapi, uvicorn"
+)
 
 pytestmark = [pytest.mark.slow, pytest.mark.embedded]
 

@@ -24,6 +24,7 @@ from llmforage.decisions.observation import allowed_for
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import Event
 from llmforage.llm import LLMRequest
+from needs import need_module
 
 
 def test_config_prompt_versions_are_the_released_ones():
@@ -123,9 +124,7 @@ ROWS = [
 
 @pytest.fixture(scope="module")
 def backend():
-    pytest.importorskip(
-        "llama_cpp", reason="llama-cpp-python is not installed (pip install 'llmforage[embedded]')"
-    )
+    need_module("llama_cpp", "llama-cpp-python is not installed (make test builds it; see the Makefile)")
     from llmforage.llm.embedded import EmbeddedBackend
 
     b = EmbeddedBackend(mode="logits", pick="argmax")

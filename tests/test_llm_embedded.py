@@ -7,10 +7,6 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip(
-    "llama_cpp", reason="llama-cpp-python is not installed (pip install 'llmforage[embedded]')"
-)
-
 from llmforage.decisions import (
     ALLOWED_NAMES,
     FallbackReason,
@@ -26,6 +22,10 @@ from llmforage.engine.codes import Action, Event
 from llmforage.llm import BackendConfigError, LLMRequest, create_backend
 from llmforage.llm.embedded import EmbeddedBackend, EmbeddedModelNotFound, find_smollm2_gguf
 from llmforage.policies.llm import LLMPolicy
+from needs import need_module
+
+# the dev set-up has it: skipped without it, a failure under CI (tests/needs.py)
+need_module("llama_cpp", "llama-cpp-python is not installed (make test builds it; see the Makefile)")
 
 pytestmark = pytest.mark.embedded
 

@@ -101,7 +101,6 @@ def test_process_pool_gives_the_same_results(tmp_path, reference_store):
 
 @pytest.mark.slow
 def test_ray_gives_the_same_results_as_the_process_pool(tmp_path, reference_store):
-    pytest.importorskip("ray")
     loaded = load_experiment(_write(tmp_path, SMALL))
     executor = make_executor("ray", 2)
     try:

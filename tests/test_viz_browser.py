@@ -19,6 +19,7 @@ from PIL import Image
 
 from llmforage.viz.decisions import trial_decisions
 from llmforage.viz.html import write_viewer
+from needs import need_file, need_module
 from watch_data import HOSTILE, record_run
 
 CHROMIUM = os.environ.get("LLMFORAGE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
@@ -34,19 +35,17 @@ CHROMIUM_ARGS = [
 
 
 def _browser_or_skip():
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.skip(
-            "BROWSER TEST SKIPPED: the playwright package is missing "
-            "(pip install -e '.[dev]'; make test does it)"
-        )
-    if not Path(CHROMIUM).is_file():
-        pytest.skip(
-            f"BROWSER TEST SKIPPED: no Chromium at {CHROMIUM}; `make test` installs Debian's chromium with "
-            "apt-get when it runs as root (or set LLMFORAGE_CHROMIUM to a Chromium binary)"
-        )
-    return sync_playwright
+    """playwright's driver and Debian's Chromium: a skip without them, a failure under CI (tests/needs.py)"""
+    sync_api = need_module(
+        "playwright.sync_api",
+        "BROWSER TEST: the playwright package is missing (pip install -e '.[dev]'; make test does it)",
+    )
+    need_file(
+        CHROMIUM,
+        "BROWSER TEST: `make test` installs Debian's chromium with apt-get when it runs as root "
+        "(or set LLMFORAGE_CHROMIUM to a Chromium binary)",
+    )
+    return sync_api.sync_playwright
 
 
 def wait_until(page, expression: str, seconds: float) -> None:

@@ -11,7 +11,6 @@ import itertools
 import json
 import math
 import re
-import shutil
 import subprocess
 import sys
 
@@ -25,6 +24,7 @@ from llmforage.policies.cpfa import CPFAPolicy
 from llmforage.viz import animate as anim
 from llmforage.viz.html import viewer_data, write_viewer
 from llmforage.viz.layout import initial_layout, plot_layout, plot_layouts
+from needs import need_program
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SEED = 3
@@ -283,12 +283,12 @@ console.log(JSON.stringify(out));
 """
 
 
-@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
 def test_viewer_script_replays_like_the_trajectory(tmp_path, traj):
     path = write_viewer(traj, 0, tmp_path / "view.html", every=2)
     harness = tmp_path / "harness.js"
     harness.write_text(_HARNESS)
-    done = subprocess.run(["node", str(harness), str(path)], capture_output=True, text=True, timeout=60)
+    node = need_program("node", "the viewer's JavaScript runs in it (make test installs Debian's nodejs)")
+    done = subprocess.run([node, str(harness), str(path)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     frames = anim.frame_indices(traj.poses.shape[0], 2)

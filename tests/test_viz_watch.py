@@ -9,7 +9,6 @@ import dataclasses
 import itertools
 import json
 import re
-import shutil
 import subprocess
 import sys
 
@@ -29,6 +28,7 @@ from llmforage.viz.decisions import (
 )
 from llmforage.viz.html import content_policy, inert_json, viewer_data, write_viewer
 from llmforage.viz.snapshots import NoTripError, snapshot_strip, trip_moments
+from needs import need_program
 from watch_data import HOSTILE, SEEDS, record_run
 
 runner = CliRunner()
@@ -316,13 +316,13 @@ console.log(JSON.stringify(out));
 """
 
 
-@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
 def test_viewer_script_lists_decisions_up_to_the_time_and_jumps(tmp_path, traj, records):
     placed = trial_decisions(traj, 0, records)
     path = write_viewer(traj, 0, tmp_path / "v.html", decisions=placed)
     harness = tmp_path / "harness.js"
     harness.write_text(_HARNESS)
-    done = subprocess.run(["node", str(harness), str(path)], capture_output=True, text=True, timeout=60)
+    node = need_program("node", "the viewer's JavaScript runs in it (make test installs Debian's nodejs)")
+    done = subprocess.run([node, str(harness), str(path)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     times = traj.frame_times

@@ -1,0 +1,48 @@
+"""What a test needs from the machine: a skip on a developer's machine that lacks it, a failure under CI.
+
+`make test` installs everything these tests need (the dev extra, the embedded model, Debian's chromium and
+nodejs), and .ci/run sets ``CI``; there a missing piece is a broken set-up, not a reason to test less, so
+it fails the test instead of skipping it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import shutil
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+UNDER_CI = bool(os.environ.get("CI"))
+
+
+def missing(reason: str) -> None:
+    """Skip with ``reason``, or fail under CI."""
+    if UNDER_CI:
+        pytest.fail(f"{reason} (CI is set, and `make test` installs it)", pytrace=False)
+    pytest.skip(reason, allow_module_level=True)
+
+
+def need_module(name: str, reason: str) -> ModuleType:
+    """``import name``, or skip (fail under CI) with ``reason``."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as error:
+        missing(f"{reason}: {error}")
+        raise  # not reached
+
+
+def need_program(name: str, reason: str) -> str:
+    """The path of program ``name`` on PATH, or skip (fail under CI) with ``reason``."""
+    found = shutil.which(name)
+    if found is None:
+        missing(f"{name} is not installed: {reason}")
+    return str(found)
+
+
+def need_file(path: str | Path, reason: str) -> Path:
+    if not Path(path).is_file():
+        missing(f"no {path}: {reason}")
+    return Path(path)
