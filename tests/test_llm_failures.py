@@ -17,12 +17,13 @@ from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import Event
 from llmforage.experiments.runner import RunInterrupted, run_trials
 from llmforage.llm import CircuitOpenError, EndpointError
-from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.base import LLMReply, LLMRequest
 from llmforage.llm.breaker import CircuitBreaker
 from llmforage.llm.dispatch import MAX_RAW_ANSWER_CHARS, Dispatcher
 from llmforage.llm.openai_chat import OpenAICompatibleBackend
 from llmforage.llm.openai_responses import OpenAIResponsesBackend
 from llmforage.llm.registry import BACKENDS
+from llmforage.llm.scripted import ScriptedBackend
 from llmforage.policies.llm import LLMPolicy
 
 CELL = paper_cell(4, 6.0, "powerlaw", duration=600.0)
@@ -155,29 +156,20 @@ def test_an_api_key_a_server_echoes_is_redacted_from_the_stored_error():
     assert key not in record.error and "SECRET" not in json.dumps(record.to_dict())
 
 
-class AnswerBackend(Backend):
+def answers(text: str = "", error: BaseException | None = None) -> ScriptedBackend:
     """Every robot answers ``text`` (a blocking client), or raises ``error``."""
 
-    name = "answers"
+    def script(_request: LLMRequest) -> str:
+        if error is not None:
+            raise error
+        return text
 
-    def __init__(self, text: str = "", error: BaseException | None = None) -> None:
-        self.text, self.error = text, error
-
-    def __call__(self, robot_id: str):
-        backend = self
-
-        class Client(ClientBase):
-            def complete(self, request: LLMRequest) -> LLMReply:
-                if backend.error is not None:
-                    raise backend.error
-                return LLMReply(backend.text, 1, 1, 0.0)
-
-        return Client(robot_id)
+    return ScriptedBackend(script, name="answers", blocking=True, tokens=(1, 1))
 
 
 def test_a_huge_answer_is_used_but_stored_cut():
     text = json.dumps({"action": "UNINFORMED_SEARCH", "rationale": "x" * 1_000_000})
-    with LLMPolicy(AnswerBackend(text)) as policy:
+    with LLMPolicy(answers(text)) as policy:
         policy.decide(synthetic_batch([{}]))
         (record,) = policy.records
     assert record.fallback is None and record.action == "UNINFORMED_SEARCH"
@@ -186,9 +178,7 @@ def test_a_huge_answer_is_used_but_stored_cut():
 
 
 def test_an_exception_that_is_no_transport_failure_is_a_backend_error():
-    with LLMPolicy(
-        AnswerBackend(error=AttributeError("'NoneType' object has no attribute 'choices'"))
-    ) as policy:
+    with LLMPolicy(answers(error=AttributeError("'NoneType' object has no attribute 'choices'"))) as policy:
         policy.decide(synthetic_batch([{}, {"robot": 1}]))
         metrics = policy.metrics()
     assert metrics["fallbacks"]["backend_error"] == 2 and metrics["fallbacks"]["transport"] == 0
@@ -248,16 +238,13 @@ def test_when_every_spare_thread_is_held_a_call_times_out_instead_of_waiting():
 
 
 # -- the policy owns what it built ----------------------------------------------------------------------
-class Closable(Backend):
-    name = "closable"
-    made: ClassVar[list[Closable]] = []
+class Closable(ScriptedBackend):
+    built: ClassVar[list[Closable]] = []
 
     def __init__(self) -> None:
+        super().__init__(lambda _request: ("UNINFORMED_SEARCH", ""), name="closable", blocking=True)
         self.closed = 0
-        Closable.made.append(self)
-
-    def __call__(self, robot_id: str):
-        return AnswerBackend(json.dumps({"action": "UNINFORMED_SEARCH", "rationale": ""}))(robot_id)
+        Closable.built.append(self)
 
     def close(self) -> None:
         self.closed += 1
@@ -267,9 +254,9 @@ def test_a_policy_closes_the_backend_it_built_and_only_that(monkeypatch):
     monkeypatch.setitem(BACKENDS, "closable", Closable)
     with LLMPolicy("closable") as built:
         built.decide(synthetic_batch([{}]))
-    assert Closable.made[-1].closed == 1
+    assert Closable.built[-1].closed == 1
     built.close()
-    assert Closable.made[-1].closed == 1  # once
+    assert Closable.built[-1].closed == 1  # once
     given = Closable()
     with LLMPolicy(given) as lent:
         lent.decide(synthetic_batch([{}]))
@@ -281,8 +268,8 @@ def test_probe_closes_a_backend_it_built_and_refuses_to_judge_a_dead_one(monkeyp
 
     monkeypatch.setitem(BACKENDS, "closable", Closable)
     probe("closable", samples=2)
-    assert Closable.made[-1].closed == 1
+    assert Closable.built[-1].closed == 1
     with pytest.raises(
         EndpointError, match=r"every one of the probe's 12 calls failed \(first: RuntimeError"
     ):
-        probe(AnswerBackend(error=RuntimeError("dead")), samples=2)
+        probe(answers(error=RuntimeError("dead")), samples=2)

@@ -8,32 +8,24 @@ import numpy as np
 import pytest
 
 from llm_server import LoopbackLLMServer, default_answer
-from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.base import LLMReply, LLMRequest
 from llmforage.llm.openai_chat import OpenAICompatibleBackend
 from llmforage.llm.probe import FACTORS, probe, total_variation
+from llmforage.llm.scripted import ScriptedBackend
 
 
-class ScriptedBackend(Backend):
+def scripted(choose, probs=None) -> ScriptedBackend:
     """Answers with ``choose(observation, request)``; optionally reports probabilities (logits style)."""
 
-    name = "scripted"
-    model = "scripted"
+    def script(request: LLMRequest) -> LLMReply:
+        observation = json.loads(request.user)
+        action = choose(observation, request)
+        p = probs(observation, request) if probs else None
+        return LLMReply(
+            json.dumps({"action": action, "rationale": ""}), 1, 1, 0.0, action=action, action_probs=p
+        )
 
-    def __init__(self, choose, probs=None):
-        self.choose, self.probs = choose, probs
-
-    def __call__(self, robot_id: str):
-        backend = self
-
-        class Client(ClientBase):
-            def complete(self, request: LLMRequest) -> LLMReply:
-                observation = json.loads(request.user)
-                action = backend.choose(observation, request)
-                probs = backend.probs(observation, request) if backend.probs else None
-                text = json.dumps({"action": action, "rationale": ""})
-                return LLMReply(text, 1, 1, 0.0, action=action, action_probs=probs)
-
-        return Client(robot_id)
+    return ScriptedBackend(script, blocking=True)
 
 
 def test_total_variation():
@@ -43,7 +35,7 @@ def test_total_variation():
 
 
 def test_a_model_that_reads_its_inputs_reacts_to_every_factor():
-    report = probe(ScriptedBackend(lambda obs, _r: default_answer(obs)), samples=6)
+    report = probe(scripted(lambda obs, _r: default_answer(obs)), samples=6)
     assert report["insensitive"] is False and report["unresponsive_factors"] == []
     assert report["max_tv"] == report["mean_tv"] == 1.0
     assert set(report["factors"]) == {f.name for f in FACTORS}
@@ -52,7 +44,7 @@ def test_a_model_that_reads_its_inputs_reacts_to_every_factor():
 
 
 def test_a_model_that_ignores_its_inputs_is_flagged():
-    report = probe(ScriptedBackend(lambda _obs, request: request.allowed[0]), samples=6)
+    report = probe(scripted(lambda _obs, request: request.allowed[0]), samples=6)
     assert report["insensitive"] is True and report["max_tv"] == 0.0
     assert report["unresponsive_factors"] == [f.name for f in FACTORS]
 
@@ -66,7 +58,7 @@ def test_probabilities_are_used_where_the_backend_reports_them():
         p[-1] += shift
         return dict(zip(request.allowed, p.tolist(), strict=True))
 
-    backend = ScriptedBackend(lambda _obs, request: request.allowed[0], probs=probs)
+    backend = scripted(lambda _obs, request: request.allowed[0], probs=probs)
     report = probe(backend, samples=2)
     assert report["method"] == "logits"
     assert report["factors"]["search_time"]["tv"] == pytest.approx(0.1)
@@ -83,7 +75,7 @@ def test_answers_that_vary_but_not_with_the_inputs_are_noise_not_sensitivity():
         robot = int(observation["robot_id"].removeprefix("tb0_"))
         return request.allowed[0] if robot < 8 else request.allowed[-1]
 
-    report = probe(ScriptedBackend(by_robot), samples=16)
+    report = probe(scripted(by_robot), samples=16)
     assert report["method"] == "sampling"
     for factor in report["factors"].values():
         assert factor["tv"] == 0.0 and factor["noise_tv"] == 1.0 and not factor["reacts"]
@@ -98,7 +90,7 @@ def test_a_reaction_must_beat_the_sampling_noise():
         starving_long = observation.get("elapsed_search_sec", 0) > 300
         return request.allowed[-1] if starving_long or robot >= 8 else request.allowed[0]
 
-    report = probe(ScriptedBackend(split), samples=16)
+    report = probe(scripted(split), samples=16)
     search = report["factors"]["search_time"]
     assert search["tv"] == pytest.approx(0.5) and search["noise_tv"] == pytest.approx(1.0)
     assert not search["reacts"] and report["insensitive"]
@@ -110,4 +102,4 @@ def test_probe_over_the_real_sdk_on_the_loopback_server():
         assert len(server.requests) == report["calls"] == 2 * 3 * len(FACTORS)
     assert report["backend"] == "openai-compatible" and not report["insensitive"]
     with pytest.raises(ValueError, match="samples >= 1"):
-        probe(ScriptedBackend(lambda _o, r: r.allowed[0]), samples=0)
+        probe(scripted(lambda _o, r: r.allowed[0]), samples=0)

@@ -19,37 +19,24 @@ from llm_server import LoopbackLLMServer, default_answer
 from llmforage.config import merge, paper_cell
 from llmforage.engine.sim import Simulation
 from llmforage.experiments.runner import prepare_config
-from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.base import LLMRequest
+from llmforage.llm.scripted import ScriptedBackend
 from llmforage.policies.llm import LLMPolicy
 
 CELL = paper_cell(4, 6.0, "powerlaw", duration=240.0)
 
 
-class Deterministic(Backend):
-    """In-process model: the loopback server's scripted answer for the robot's observation."""
-
-    name = "deterministic"
-    model = "scripted"
-
-    def __init__(self, delay: float = 0.0, gate=None) -> None:
-        self.delay = delay
-        self.gate = gate  # called with the request; returns once the answer may go
-
-    def __call__(self, robot_id: str):
-        backend = self
-
-        class Client(ClientBase):
-            async def acomplete(self, request: LLMRequest) -> LLMReply:
-                if backend.delay:
-                    await asyncio.sleep(backend.delay)
-                if backend.gate is not None:
-                    await backend.gate(request)
-                text = json.dumps(
-                    {"action": default_answer(json.loads(request.user)), "rationale": "scripted"}
-                )
-                return LLMReply(text, 10, 5, 0.0)
-
-        return Client(robot_id)
+def deterministic(delay: float = 0.0, gate=None) -> ScriptedBackend:
+    """In-process model: the loopback server's scripted answer for the robot's observation, after ``delay``
+    seconds and once ``gate(request)`` lets it go."""
+    return ScriptedBackend(
+        lambda request: (default_answer(json.loads(request.user)), "scripted"),
+        name="deterministic",
+        model="scripted",
+        tokens=(10, 5),
+        delay=delay,
+        gate=gate,
+    )
 
 
 class Blocking:
@@ -81,10 +68,10 @@ def _decisions(records, seed):
 
 def test_pipelined_results_are_the_blocking_results():
     seeds = [5, 6, 7]
-    with LLMPolicy(Deterministic(delay=0.002), latency="fixed:6.6") as piped:
+    with LLMPolicy(deterministic(delay=0.002), latency="fixed:6.6") as piped:
         sim_p = _run([CELL] * 3, seeds, piped)
         records_p = list(piped.records)
-    with LLMPolicy(Deterministic(delay=0.002), latency="fixed:6.6") as inner:
+    with LLMPolicy(deterministic(delay=0.002), latency="fixed:6.6") as inner:
         sim_b = _run([CELL] * 3, seeds, Blocking(inner))
         records_b = list(inner.records)
     assert len(records_p) > 30
@@ -120,7 +107,7 @@ def test_the_simulation_moves_on_while_answers_are_in_flight():
             await asyncio.sleep(0.001)
         raise AssertionError("the simulation did not move on while an answer was out")
 
-    with LLMPolicy(Deterministic(gate=gate), latency="fixed:6.6", timeout=60.0) as policy:
+    with LLMPolicy(deterministic(gate=gate), latency="fixed:6.6", timeout=60.0) as policy:
         config = prepare_config(merge(CELL, trial={"duration": duration}), policy)
         sim = Simulation(config, [1])
         holder["sim"] = sim

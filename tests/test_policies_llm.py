@@ -11,36 +11,22 @@ from llm_server import FaultPlan, LoopbackLLMServer
 from llmforage.decisions import SYSTEM_PROMPT, decision_seed
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import Action, Event
-from llmforage.llm.base import Backend, ClientBase, LLMReply, LLMRequest
+from llmforage.llm.base import LLMRequest
 from llmforage.llm.openai_chat import OpenAICompatibleBackend
+from llmforage.llm.scripted import ScriptedBackend
 from llmforage.policies.llm import LatencyModel, LLMPolicy, parse_latency
 
 
-class FixedAnswerBackend(Backend):
-    """In-process backend: every robot answers ``answer(request)``; calls are recorded per client."""
-
-    name = "fixed"
-    model = "fixed-answer"
-    prices = (1.0, 2.0)
-
-    def __init__(self, answer=lambda request: request.allowed[0]):
-        self.answer = answer
-        self.made: list[ClientBase] = []
-
-    def __call__(self, robot_id: str):
-        backend = self
-
-        class Client(ClientBase):
-            async def acomplete(self, request: LLMRequest) -> LLMReply:
-                reply = LLMReply(
-                    json.dumps({"action": backend.answer(request), "rationale": "r"}), 100, 10, 0.0
-                )
-                self.remember(request, reply)
-                return reply
-
-        client = Client(robot_id)
-        self.made.append(client)
-        return client
+def fixed_answer(answer=lambda request: request.allowed[0]) -> ScriptedBackend:
+    """In-process backend: every robot answers ``answer(request)``; the clients made are kept."""
+    return ScriptedBackend(
+        lambda request: (answer(request), "r"),
+        name="fixed",
+        model="fixed-answer",
+        prices=(1.0, 2.0),
+        tokens=(100, 10),
+        keep_clients=True,
+    )
 
 
 def rows_for(trials: int, robots: int, time: float) -> list[dict]:
@@ -128,7 +114,7 @@ def test_bad_latency_specs_fail_clearly(spec):
 @pytest.mark.parametrize("latency", ["measured", "fixed:6.6", "none"])
 def test_the_robot_waits_as_the_latency_model_says(latency):
     batch = synthetic_batch([{"robot": i} for i in range(5)])
-    with LLMPolicy(FixedAnswerBackend(), latency=latency) as policy:
+    with LLMPolicy(fixed_answer(), latency=latency) as policy:
         actions = policy.decide(batch)
         records = policy.records
     if latency == "fixed:6.6":
@@ -161,7 +147,7 @@ def test_infeasible_answers_are_counted_and_passed_to_the_engine_unchanged():
             {"robot": 2, "pheromone_count": 0, "event": Event.SEARCH_STARVATION_DECISION},
         ]
     )
-    with LLMPolicy(FixedAnswerBackend(answer)) as policy:
+    with LLMPolicy(fixed_answer(answer)) as policy:
         actions = policy.decide(batch)
         assert policy.metrics()["infeasible"] == 1
         assert [r.infeasible for r in policy.records] == [True, False, False]
@@ -172,13 +158,13 @@ def test_infeasible_answers_are_counted_and_passed_to_the_engine_unchanged():
     ]
 
     no_site = synthetic_batch([{"has_site": False}])
-    with LLMPolicy(FixedAnswerBackend(lambda r: "USE_SITE_FIDELITY")) as policy:
+    with LLMPolicy(fixed_answer(lambda r: "USE_SITE_FIDELITY")) as policy:
         policy.decide(no_site)
         assert policy.metrics()["infeasible"] == 1
 
 
 def test_records_and_metrics():
-    backend = FixedAnswerBackend()
+    backend = fixed_answer()
     with LLMPolicy(backend) as policy:
         policy.decide(synthetic_batch([{"robot": 0, "seeds": 3, "time": 10.0}, {"robot": 1, "seeds": 3}]))
         record = policy.records[0]
@@ -198,11 +184,11 @@ def test_records_and_metrics():
     assert metrics["tokens_in"] == 200 and metrics["tokens_out"] == 20
     assert metrics["cost_usd"] == pytest.approx((200 * 1.0 + 20 * 2.0) / 1e6)
     assert metrics["latency_p50_s"] <= metrics["latency_p95_s"]
-    assert LLMPolicy(FixedAnswerBackend(), record=False).decide(synthetic_batch([{}])).action.shape == (1,)
+    assert LLMPolicy(fixed_answer(), record=False).decide(synthetic_batch([{}])).action.shape == (1,)
 
 
 def test_reset_starts_a_new_run():
-    backend = FixedAnswerBackend()
+    backend = fixed_answer()
     with LLMPolicy(backend) as policy:
         policy.decide(synthetic_batch([{"time": 5.0}]))
         first = policy.clients[(7, 0)]
@@ -213,10 +199,10 @@ def test_reset_starts_a_new_run():
 
 
 def test_empty_batch_and_bad_arguments():
-    with LLMPolicy(FixedAnswerBackend()) as policy:
+    with LLMPolicy(fixed_answer()) as policy:
         empty = synthetic_batch([])
         assert policy.decide(empty).action.shape == (0,)
         assert policy.metrics()["decisions"] == 0
     with pytest.raises(ValueError, match="backend_options"):
-        LLMPolicy(FixedAnswerBackend(), backend_options={"model": "x"})
-    assert np.all(LLMPolicy(FixedAnswerBackend(), concurrency=3).dispatcher.concurrency == 3)
+        LLMPolicy(fixed_answer(), backend_options={"model": "x"})
+    assert np.all(LLMPolicy(fixed_answer(), concurrency=3).dispatcher.concurrency == 3)
