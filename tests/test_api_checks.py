@@ -75,7 +75,7 @@ def test_every_registered_policy_passes(kind):
 @pytest.mark.parametrize("name", sorted(SIM_PRESETS))
 def test_every_preset_passes(name):
     # a swarm of 10,000 robots takes about 6 s a simulated second here: one second of it
-    report = check_preset(name, duration=1.0 if name.startswith("swarm") else 20.0)
+    report = check_preset(name, duration=1.0 if name.startswith("swarm") else 120.0)
     assert report["preset"] == name and len(report["config_hash"]) > 8
 
 

@@ -354,7 +354,7 @@ def _check_backend(
 
 
 def check_preset(
-    name: str, *, duration: float = 20.0, robots: int | None = None, seeds: Sequence[int] = (5, 6)
+    name: str, *, duration: float = 60.0, robots: int | None = None, seeds: Sequence[int] = (5, 6)
 ) -> dict[str, Any]:
     """Check a named configuration of :data:`llmforage.config.SIM_PRESETS`: it builds the same
     configuration each time, refuses a negative duration, and a ``duration``-second CPFA trial of it (with
