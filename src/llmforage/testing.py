@@ -156,9 +156,10 @@ def _closing(policy: Any) -> Any:
 
 def _same(first: dict, second: dict, what: str) -> None:
     for seed in first:
-        if first[seed] != second[seed]:
+        a, b = first[seed], second[seed]
+        if a != b:
             diff = {
-                k: (first[seed][k], second[seed][k]) for k in first[seed] if first[seed][k] != second[seed][k]
+                k: (a[k], b[k]) if not isinstance(a[k], dict | list) else "differs" for k in a if a[k] != b[k]
             }
             raise CheckFailed(f"{what}: trial with seed {seed} differs: {diff}")
 
