@@ -96,9 +96,9 @@ def _api_case(kind: str):
 
 
 def _embedded_case():
-    # the real model, once: two trials of 60 s (about 40 decisions a run)
+    # the real model, once: two trials of 180 s (about 20 decisions a run, 0.1-0.2 s each)
     return check_backend(
-        "embedded", backend_options={"n_threads": 2}, config=check_config(duration=60.0), seeds=(11, 12)
+        "embedded", backend_options={"n_threads": 2}, config=check_config(duration=180.0), seeds=(11, 12)
     )
 
 
