@@ -179,7 +179,7 @@ def _end_processes_naming(folder: Path) -> None:
         for pid in naming():
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, sig)
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + 5
         while naming() and time.monotonic() < deadline:
             time.sleep(0.2)
 
