@@ -7,10 +7,6 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip(
-    "llama_cpp", reason="llama-cpp-python is not installed (pip install 'llmforage[embedded]')"
-)
-
 from llmforage.decisions import (
     ALLOWED_NAMES,
     FallbackReason,
@@ -26,6 +22,10 @@ from llmforage.engine.codes import Action, Event
 from llmforage.llm import BackendConfigError, LLMRequest, create_backend
 from llmforage.llm.embedded import EmbeddedBackend, EmbeddedModelNotFound, find_smollm2_gguf
 from llmforage.policies.llm import LLMPolicy
+from needs import need_module
+
+# the dev set-up has it: skipped without it, a failure under CI (tests/needs.py)
+need_module("llama_cpp", "llama-cpp-python is not installed (make test builds it; see the Makefile)")
 
 pytestmark = pytest.mark.embedded
 
@@ -160,6 +160,12 @@ def test_probe_uses_the_embedded_models_probabilities(logits_backend):
             direct = logits_backend(robot_id).complete(request).action_probs
             assert found[f"p_{side}"] == pytest.approx(direct, abs=1e-4), (factor.name, side)
         assert found["tv"] == pytest.approx(total_variation(found["p_low"], found["p_high"]))
+    # the shipped model's measured sensitivities in the v1 form (README): only pheromones move it
+    assert {name: f["tv"] for name, f in report["factors"].items()} == pytest.approx(
+        {"resource_density": 0.021, "pheromone_count": 0.135, "search_time": 0.044}, abs=0.01
+    )
+    assert report["insensitive"] is False
+    assert report["unresponsive_factors"] == ["resource_density", "search_time"]
 
 
 def test_logits_mode_can_add_a_generated_rationale():

@@ -23,6 +23,7 @@ from llmforage.decisions.observation import (
     Observation,
     PheromoneSummary,
     Point,
+    check_batch,
     observations_from_batch,
     robot_id,
 )
@@ -59,6 +60,7 @@ __all__ = [
     "Point",
     "answer_schema",
     "build_prompt",
+    "check_batch",
     "choice_labels",
     "decision_seed",
     "fallback_actions",
