@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 
 from llm_server import LLM_EXPERIMENT, FaultPlan, LoopbackLLMServer, NonLLMServer, closed_port_url
 from llmforage.cli import app
+from needs import need_module
 
 runner = CliRunner()
 
@@ -309,7 +310,7 @@ def test_run_llm_then_replay_its_log_reproduces_it_and_rules_runs(tmp_path):
 @pytest.mark.slow
 @pytest.mark.embedded
 def test_demo_end_to_end_with_the_embedded_model(tmp_path):
-    pytest.importorskip("llama_cpp", reason="the demo's LLM-Foraging uses the embedded model")
+    need_module("llama_cpp", "the demo's LLM-Foraging uses the embedded model")
     out = tmp_path / "demo"
     res = invoke("demo", "--out", str(out), "--trials", "1", "--duration", "180", "--seed", "3")
     assert res.exit_code == 0, res.output

@@ -224,13 +224,10 @@ GA += ("--robots", "4", "--arena", "6")
 MARK = 12345.0  # written into the checkpoint's history: only a run that continued from it can report it
 
 
-@pytest.mark.slow
-def test_tune_resume_continues_a_stopped_run(tmp_path):
-    from llmforage.tuning.ga import load_checkpoint
-
-    stopped, checkpoint = tmp_path / "stopped", tmp_path / "ga.ckpt"
+def _stop_at_the_first_checkpoint(args: tuple[str, ...], out: Path, checkpoint: Path) -> None:
+    """``tune ARGS`` interrupted (SIGINT) as soon as it has written its checkpoint; it writes no result."""
     tune = subprocess.Popen(
-        [*COMMAND, "tune", *GA, "--out", str(stopped), "--checkpoint", str(checkpoint)],
+        [*COMMAND, "tune", *args, "--out", str(out), "--checkpoint", str(checkpoint)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -246,7 +243,30 @@ def test_tune_resume_continues_a_stopped_run(tmp_path):
     finally:
         if tune.poll() is None:
             tune.kill()
-    assert tune.returncode != 0 and not (stopped / "ga_cpfa.toml").exists()  # a stopped GA writes none
+    assert tune.returncode != 0 and not (out / "ga_cpfa.toml").exists()  # a stopped GA writes none
+
+
+@pytest.mark.slow
+def test_tune_resume_of_an_unseeded_run_goes_on_with_its_seed(tmp_path):
+    from llmforage.tuning.ga import load_checkpoint
+
+    unseeded = GA[: GA.index("--seed")] + GA[GA.index("--seed") + 2 :]
+    out, checkpoint = tmp_path / "out", tmp_path / "ga.ckpt"
+    _stop_at_the_first_checkpoint(unseeded, out, checkpoint)
+    drawn = load_checkpoint(checkpoint)["settings"]["seed"]
+    assert isinstance(drawn, int)
+    llmforage("tune", *unseeded, "--out", str(out), "--checkpoint", str(checkpoint), "--resume")
+    provenance = _ga_numbers(out)["provenance"]
+    assert provenance["complete"] is True and len(provenance["best_fitness_by_generation"]) == 4
+    assert provenance["seed"] == drawn
+
+
+@pytest.mark.slow
+def test_tune_resume_continues_a_stopped_run(tmp_path):
+    from llmforage.tuning.ga import load_checkpoint
+
+    stopped, checkpoint = tmp_path / "stopped", tmp_path / "ga.ckpt"
+    _stop_at_the_first_checkpoint(GA, stopped, checkpoint)
     saved = load_checkpoint(checkpoint)
     done = len(saved["history"].best)
     assert 1 <= done < 4

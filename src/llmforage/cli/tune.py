@@ -119,7 +119,8 @@ def check_tune(request: TuneRequest) -> None:
 
 
 def ga_settings(request: TuneRequest):
-    """The preset's GA settings with the options over them, validated; a seed drawn where none is given."""
+    """The preset's GA settings with the options over them, validated; a seed drawn where none is given
+    (except when one GA run resumes: it goes on with the seed its checkpoint holds)."""
     from llmforage.config import validate
     from llmforage.tuning import GASettings
 
@@ -127,7 +128,7 @@ def ga_settings(request: TuneRequest):
     changed["warm_start"] = request.warm_start or None
     overrides = {k: v for k, v in changed.items() if v is not None}
     settings = validate(GASettings, {**GASettings.paper().model_dump(), **overrides})
-    if settings.seed is None:
+    if settings.seed is None and not (request.resume and not request.per_config):
         from llmforage.experiments.runner import draw_seed
 
         settings = settings.model_copy(update={"seed": draw_seed()})
