@@ -150,18 +150,42 @@ def test_record_writes_a_trajectory_that_loads(tmp_path):
     assert list(traj.seeds) == [3, 4]
 
 
-def test_footbot_preset_runs():
+def test_footbot_preset_runs_as_the_library_runs_it():
+    from llmforage import policies
+    from llmforage.config import SimConfig
+    from llmforage.experiments.runner import run_trials
+
     res = invoke("run", "--robot", "footbot", "--arena", "10", "--resources", "256", "--trials", "1",
                  "--duration", "120", "--json", "--seed", "0")  # fmt: skip
-    data = json.loads(res.stdout)
-    assert data["config"]["robot"] == "footbot"
-
-
-def test_layout_writes_png(tmp_path):
-    out = tmp_path / "layout.png"
-    res = invoke("layout", "--arena", "6", "--seed", "1", "--out", str(out))
     assert res.exit_code == 0, res.output
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = json.loads(res.stdout)
+    config = data["config"]
+    assert (config["robot"], config["arena"]["size"], config["resources"]["count"]) == ("footbot", 10.0, 256)
+    trial = data["trials"][0]
+    assert trial["seed"] == 0 and trial["deposited"] == sum(trial["deposits_by_robot"])
+    assert trial["deposited"] + trial["remaining"] + trial["carried"] == 256
+    # the command runs what the library runs for the configuration it reports
+    cpfa = policies.build({"kind": "cpfa"})
+    expected = run_trials(SimConfig.model_validate(config), cpfa, 1, 0).trials[0]
+    assert trial["deposited"] == expected.deposited
+    assert trial["deposits_by_robot"] == expected.deposits_by_robot
+
+
+def test_layout_draws_the_seeds_arena_in_three_panels(tmp_path):
+    from matplotlib.image import imread
+
+    pictures = {}
+    for seed in (1, 1, 2):
+        out = tmp_path / f"layout{len(pictures)}.png"
+        res = invoke("layout", "--arena", "6", "--seed", str(seed), "--out", str(out))
+        assert res.exit_code == 0, res.output
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        pictures[len(pictures)] = imread(out)
+    first, again, other = pictures.values()
+    height, width = first.shape[:2]
+    assert width > 2.5 * height  # the three distributions side by side
+    assert np.array_equal(first, again)  # a seed's layout is its own
+    assert not np.array_equal(first, other)  # another seed places other resources
 
 
 def test_tune_writes_params_the_run_command_accepts(tmp_path):
