@@ -134,19 +134,28 @@ def allowed_for(event: Event, has_site: bool, pheromones: int, whitelist: str = 
     return tuple(n for n in names if n not in infeasible)
 
 
+#: Decision event codes, as a table indexed by code (a batch's events are checked in one lookup).
+_DECISION_EVENT = np.zeros(max(int(e) for e in Event) + 1, dtype=bool)
+_DECISION_EVENT[[int(e) for e in Event]] = True
+
+
 def check_batch(batch: DecisionBatch) -> None:
     """Refuse a batch no engine makes: columns of different lengths, or a row whose event is no decision
-    point. A policy calls it before answering, so bad input fails with a message, not a silent answer."""
+    point. A policy calls it before answering, so bad input fails with a message, not a silent answer.
+    A few microseconds: the CPFA policy runs it on every batch of every GA trial."""
     rows = len(batch)
-    for name, value in batch.__dict__.items():
+    for name, value in vars(batch).items():
         if isinstance(value, np.ndarray) and value.shape[0] != rows:
             raise ValueError(f"decision batch column {name!r} has {value.shape[0]} rows, 'trial' has {rows}")
-    known = [int(e) for e in Event]
-    unknown = ~np.isin(batch.event, known)
-    if unknown.any():
-        row = int(np.flatnonzero(unknown)[0])
+    event = batch.event
+    if rows == 0:
+        return
+    inside = (event >= 0) & (event < _DECISION_EVENT.shape[0])
+    known = inside & _DECISION_EVENT[np.where(inside, event, 0)]
+    if not known.all():
+        row = int(np.flatnonzero(~known)[0])
         raise ValueError(
-            f"decision batch row {row}: event code {int(batch.event[row])} is no decision event "
+            f"decision batch row {row}: event code {int(event[row])} is no decision event "
             f"(known: {', '.join(f'{int(e)} {e.name}' for e in Event)})"
         )
 

@@ -141,10 +141,11 @@ def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check,
         _search_step(rob, rng, tr, c, b, r)
 
 
-@njit(**NO_REFS)
+@njit(inline="always", cache=True)
 def logic(batch, b, t, check):
     """Arrivals at time t (the end of the last tick's motion), then the CPFA logic of every robot of trial b
-    of ``batch`` (state.Batch)."""
+    of ``batch`` (state.Batch).  Inlined into the driver's tick loop: a call would copy the whole Batch, some
+    twenty arrays, by value every tick."""
     rb = batch.robots[b]
     tr = batch.trials[b]
     c = batch.consts[0]

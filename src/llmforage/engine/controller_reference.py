@@ -177,10 +177,11 @@ def robot_logic(batch, rb, tr, c, b, r, t, check):
     decide(batch, rb, tr, c, b, r, t, check, False)
 
 
-@njit(**NO_REFS)
+@njit(inline="always", cache=True)
 def logic(batch, b, t, check):
     """The decision logic of every robot of trial b of ``batch`` (state.Batch) at time t (``check``: a 0.5 s
-    check)."""
+    check).  Inlined into the driver's tick loop: a call would copy the whole Batch, some twenty arrays, by
+    value every tick."""
     rb = batch.robots[b]
     tr = batch.trials[b]
     c = batch.consts[0]
