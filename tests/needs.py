@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+import signal
 from pathlib import Path
 from types import ModuleType
 
@@ -46,3 +47,11 @@ def need_file(path: str | Path, reason: str) -> Path:
     if not Path(path).is_file():
         missing(f"no {path}: {reason}")
     return Path(path)
+
+
+def interruptible() -> None:
+    """``preexec_fn`` of a command a test stops with Ctrl-C (SIGINT): the signal's default action, whatever
+    this process inherited.  A shell without job control starts a background job with SIGINT ignored, and
+    Python then never raises KeyboardInterrupt in the child, so a test run from such a job (a CI runner's
+    background step) would see the command finish instead of stop."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

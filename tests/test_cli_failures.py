@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from llm_server import LLM_EXPERIMENT, FaultPlan, LoopbackLLMServer, NonLLMServer, closed_port_url
 from llmforage.cli import app
-from needs import need_module
+from needs import interruptible, need_module
 
 runner = CliRunner()
 
@@ -253,7 +253,9 @@ def test_ctrl_c_and_sigterm_keep_the_decision_log_and_the_counts_so_far(sent, co
     with LoopbackLLMServer(FaultPlan(default="slow"), slow_seconds=0.2, max_seconds=120) as server:
         command = [sys.executable, "-m", "llmforage.cli", *LLM, "--base-url", server.base_url, *SHORT,
                    "--duration", "1200", "--decisions", str(log), "--json"]  # fmt: skip
-        proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=interruptible
+        )
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and proc.poll() is None:
             if log.exists() and len(log.read_text().splitlines()) >= 5:

@@ -23,6 +23,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
+from needs import interruptible
+
 SRC = Path(__file__).resolve().parents[1] / "src"
 #: The ``llmforage`` console script, run by the interpreter of these tests (pyproject: llmforage.cli:main).
 COMMAND = (sys.executable, "-c", "from llmforage.cli import main; main()")
@@ -232,6 +234,7 @@ def _stop_at_the_first_checkpoint(args: tuple[str, ...], out: Path, checkpoint: 
         stderr=subprocess.PIPE,
         text=True,
         env=_env(),
+        preexec_fn=interruptible,
     )
     try:
         deadline = time.monotonic() + 300
