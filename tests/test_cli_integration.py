@@ -221,7 +221,11 @@ def test_sweep_on_a_running_ray_head(tmp_path, ray_head):
 
 
 # -- tune --resume: a stopped GA continues where it stopped ----------------------------------------------
-GA = ("--population", "4", "--generations", "4", "--trials", "1", "--duration", "60", "--seed", "5")
+#: Generations of the GA these tests stop: enough that it is still running when the first checkpoint is seen
+#: (a generation of these trials takes a fraction of a second once the kernels are compiled).
+GENERATIONS = 10
+GA = ("--population", "4", "--generations", str(GENERATIONS), "--trials", "1", "--duration", "60")
+GA += ("--seed", "5")
 GA += ("--robots", "4", "--arena", "6")
 MARK = 12345.0  # written into the checkpoint's history: only a run that continued from it can report it
 
@@ -239,7 +243,7 @@ def _stop_at_the_first_checkpoint(args: tuple[str, ...], out: Path, checkpoint: 
     try:
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline and tune.poll() is None and not checkpoint.exists():
-            time.sleep(0.1)
+            time.sleep(0.01)
         assert tune.poll() is None, "the GA ended before it could be stopped"
         tune.send_signal(signal.SIGINT)
         tune.communicate(timeout=120)
@@ -260,7 +264,7 @@ def test_tune_resume_of_an_unseeded_run_goes_on_with_its_seed(tmp_path):
     assert isinstance(drawn, int)
     llmforage("tune", *unseeded, "--out", str(out), "--checkpoint", str(checkpoint), "--resume")
     provenance = _ga_numbers(out)["provenance"]
-    assert provenance["complete"] is True and len(provenance["best_fitness_by_generation"]) == 4
+    assert provenance["complete"] is True and len(provenance["best_fitness_by_generation"]) == GENERATIONS
     assert provenance["seed"] == drawn
 
 
@@ -272,7 +276,7 @@ def test_tune_resume_continues_a_stopped_run(tmp_path):
     _stop_at_the_first_checkpoint(GA, stopped, checkpoint)
     saved = load_checkpoint(checkpoint)
     done = len(saved["history"].best)
-    assert 1 <= done < 4
+    assert 1 <= done < GENERATIONS
     saved["history"].best[0] = MARK
     checkpoint.write_bytes(pickle.dumps(saved))
 
@@ -282,7 +286,7 @@ def test_tune_resume_continues_a_stopped_run(tmp_path):
     resumed, uninterrupted = _ga_numbers(stopped), _ga_numbers(whole)
     # the resumed run kept the checkpoint's history (a fresh start would have scored generation 1 anew) ...
     history = resumed["provenance"]["best_fitness_by_generation"]
-    assert history[0] == MARK and len(history) == 4 and resumed["provenance"]["complete"] is True
+    assert history[0] == MARK and len(history) == GENERATIONS and resumed["provenance"]["complete"] is True
     # ... and went on exactly as the run that was never stopped
     assert history[1:] == uninterrupted["provenance"]["best_fitness_by_generation"][1:]
     assert resumed["params"] == uninterrupted["params"]
