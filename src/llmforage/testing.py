@@ -177,6 +177,17 @@ def _same_rows(first: _Recorder, second: _Recorder, seeds: Sequence[int], what: 
 
 
 # -- the checks ----------------------------------------------------------------------------------------
+def _refused(call: Callable[[], Any], error_type: type[Exception], names: str, what: str) -> None:
+    """``call()`` must raise ``error_type`` with a message naming ``names`` (``what`` says what it was)."""
+    try:
+        call()
+    except error_type as error:
+        if names not in str(error):
+            raise CheckFailed(f"{what} fails without naming it: {error}") from None
+    else:
+        raise CheckFailed(f"{what} was accepted")
+
+
 def _refuses_bad_batches(policy: Any, name: str) -> None:
     empty = policy.decide(synthetic_batch([]))
     if len(empty.action) != 0:
@@ -299,15 +310,12 @@ def check_backend(
     owned = isinstance(backend, str)
     if owned:
         name = backend
-        try:
-            create_backend(name, **(backend_options or {}), no_such_option=1).close()
-        except BackendConfigError as error:
-            if "no_such_option" not in str(error):
-                raise CheckFailed(
-                    f"backend {name!r}: an unknown option fails without naming it: {error}"
-                ) from None
-        else:
-            raise CheckFailed(f"backend {name!r}: an unknown option (no_such_option=1) was accepted")
+        _refused(
+            lambda: create_backend(name, **(backend_options or {}), no_such_option=1).close(),
+            BackendConfigError,
+            "no_such_option",
+            f"backend {name!r}: an unknown option (no_such_option=1)",
+        )
         backend = create_backend(name, **(backend_options or {}))
     elif backend_options:
         raise ValueError("backend_options only apply when backend is a registered name")
@@ -371,15 +379,7 @@ def check_preset(
         raise CheckFailed(f"preset {name!r}: two builds give different configurations")
     if SimConfig.model_validate(built.model_dump()).config_hash() != built.config_hash():
         raise CheckFailed(f"preset {name!r}: its configuration does not survive a dump and reload")
-    try:
-        make(duration=-1.0)
-    except ValueError as error:
-        if "duration" not in str(error):
-            raise CheckFailed(
-                f"preset {name!r}: a negative duration fails without naming it: {error}"
-            ) from None
-    else:
-        raise CheckFailed(f"preset {name!r}: a negative duration was accepted")
+    _refused(lambda: make(duration=-1.0), ValueError, "duration", f"preset {name!r}: a negative duration")
     short = make(duration=duration)
     if robots is not None:
         short = short.model_copy(update={"trial": short.trial.model_copy(update={"robots": int(robots)})})
