@@ -40,7 +40,13 @@ def scanned_files() -> list[Path]:
     paths = [ROOT / "README.md", ROOT / "Makefile"]
     for folder in ("src", "docs", "benchmarks"):
         paths += (p for p in (ROOT / folder).rglob("*") if p.is_file() and p.suffix in SUFFIXES)
-    return sorted(p for p in paths if p.exists() and "__pycache__" not in p.parts)
+    # build outputs (an editable install's egg-info copies an old README) are not the repository's text
+    built = ("__pycache__", "build", "dist")
+    return sorted(
+        p
+        for p in paths
+        if p.exists() and not any(part in built or part.endswith(".egg-info") for part in p.parts)
+    )
 
 
 def relative(path: Path) -> str:
