@@ -179,6 +179,7 @@ class Simulation:
         _check_batch(configs)
         self.configs = configs
         self.trial_seeds = [TrialSeeds.from_seed(s) for s in seeds]
+        self._seed_array = np.array([s.seed for s in self.trial_seeds], dtype=np.int64)
         first = configs[0]
         self.preset = first.preset
         self.controller = first.controller
@@ -217,48 +218,15 @@ class Simulation:
         rng = np.zeros((nb, nr), dtype=np.uint64)
         items = np.zeros((nb, ni, 2))
         ialive = np.zeros((nb, ni), dtype=np.uint8)
-        cell = max(p.pickup_radius, p.density_radius)
-        half = max(a.forage_half for a in arenas) + p.radius + 1.0
-        ncx = int(math.ceil(2 * half / cell)) + 1
-        cstart = np.zeros((nb, ncx * ncx + 1), dtype=np.int64)
+        # the items' spatial hash: one grid for the whole batch, wide enough for its largest arena
+        self._cell = max(p.pickup_radius, p.density_radius)
+        self._half = max(a.forage_half for a in arenas) + p.radius + 1.0
+        self._ncx = int(math.ceil(2 * self._half / self._cell)) + 1
+        cstart = np.zeros((nb, self._ncx * self._ncx + 1), dtype=np.int64)
         citems = np.zeros((nb, ni), dtype=np.int64)
         pher = np.zeros((nb, cfgs[0].pheromones.capacity), dtype=S.PHEROMONE)
         pher["t"] = S.EMPTY_SLOT
         pher["t_laid"] = S.EMPTY_SLOT
-        for b, (cfg, arena, pts, seeds) in enumerate(
-            zip(cfgs, arenas, layouts, self.trial_seeds, strict=True)
-        ):
-            n = len(pts)
-            items[b, :n] = pts
-            ialive[b, :n] = 1
-            tr = trials[b]
-            tr["forage"] = arena.forage_half
-            tr["wall"] = arena.wall_half if math.isfinite(arena.wall_half) else 1e9
-            tr["grid_origin"] = -half
-            tr["cell"] = cell
-            tr["ncx"] = ncx
-            tr["n_items"] = n
-            tr["left"] = n
-            tr["n_robots"] = cfg.trial.robots
-            tr["start_edge"] = int(cfg.trial.start == "edge")
-            for name, value in zip(S.PARAM_FIELDS, cfg.params.as_array(), strict=True):
-                tr[name] = value
-            cx = ((pts[:, 0] + half) / cell).astype(np.int64)
-            cy = ((pts[:, 1] + half) / cell).astype(np.int64)
-            cid = cx * ncx + cy
-            citems[b, :n] = np.argsort(cid, kind="stable")
-            cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
-            r = cfg.trial.robots
-            if given_poses is None:
-                poses = start_poses(p, r, arena)
-                jitter = cfg.trial.start_jitter
-                poses += np.random.default_rng(seeds.start).uniform(-jitter, jitter, poses.shape)
-            else:
-                poses = _checked_poses(given_poses[b], r, b)
-            robots["x"][b, :r] = poses[:, 0]
-            robots["y"][b, :r] = poses[:, 1]
-            robots["th"][b, :r] = poses[:, 2]
-            rng[b, :r] = seeds.robot_states(r)
         self.layouts = layouts
         self.arenas = arenas
         consts = make_consts(cfgs[0], self.dt, self.check_every)
@@ -287,7 +255,95 @@ class Simulation:
             nest_queue=np.zeros((nb, N.series_bins(self.n_ticks, int(c["queue_bin"]))), dtype=np.int64),
             nest_band=np.zeros((nb, 3, N.N_BANDS)),
         )
+        for b in range(nb):
+            self._fill_trial(b, None if given_poses is None else given_poses[b])
         driver.init_robots(self.batch)
+
+    def _fill_trial(self, b: int, given_poses: np.ndarray | None) -> None:
+        """Trial b's start: its layout (``self.layouts[b]``) in the items' hash, its arena and parameters,
+        its robots' start poses and random streams.  Its rows must be as _build allocated them (zeros)."""
+        cfg = self.configs[b]
+        arena = self.arenas[b]
+        pts = self.layouts[b]
+        seeds = self.trial_seeds[b]
+        p = self.preset
+        half, cell, ncx = self._half, self._cell, self._ncx
+        robots = self.robots
+        n = len(pts)
+        self.items[b, :n] = pts
+        self.ialive[b, :n] = 1
+        tr = self.trials[b]
+        tr["forage"] = arena.forage_half
+        tr["wall"] = arena.wall_half if math.isfinite(arena.wall_half) else 1e9
+        tr["grid_origin"] = -half
+        tr["cell"] = cell
+        tr["ncx"] = ncx
+        tr["n_items"] = n
+        tr["left"] = n
+        tr["n_robots"] = cfg.trial.robots
+        tr["start_edge"] = int(cfg.trial.start == "edge")
+        for name, value in zip(S.PARAM_FIELDS, cfg.params.as_array(), strict=True):
+            tr[name] = value
+        cx = ((pts[:, 0] + half) / cell).astype(np.int64)
+        cy = ((pts[:, 1] + half) / cell).astype(np.int64)
+        cid = cx * ncx + cy
+        self.citems[b, :n] = np.argsort(cid, kind="stable")
+        self.cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
+        r = cfg.trial.robots
+        if given_poses is None:
+            poses = start_poses(p, r, arena)
+            jitter = cfg.trial.start_jitter
+            poses += np.random.default_rng(seeds.start).uniform(-jitter, jitter, poses.shape)
+        else:
+            poses = _checked_poses(given_poses, r, b)
+        robots["x"][b, :r] = poses[:, 0]
+        robots["y"][b, :r] = poses[:, 1]
+        robots["th"][b, :r] = poses[:, 2]
+        self.rng[b, :r] = seeds.robot_states(r)
+
+    def reset_trials(self, indices: np.ndarray | list[int], seeds: list[int | None]) -> None:
+        """Put fresh trials into rows ``indices`` of this batch while the others go on: row ``indices[k]``
+        starts again at t = 0 as the trial of ``seeds[k]`` (its layout, start poses and random streams),
+        under the row's configuration, and evolves exactly as that seed's trial run alone would.  Its
+        results, records and recorded frames start again from zero; a vector environment's autoreset
+        (docs/envs.md, "Autoreset")."""
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if len(idx) != len(seeds):
+            raise ValueError(f"reset_trials: {len(idx)} indices for {len(seeds)} seeds")
+        if len(idx) == 0:
+            return
+        if np.any((idx < 0) | (idx >= self.n_trials)) or len(np.unique(idx)) != len(idx):
+            raise ValueError(f"reset_trials: indices must be distinct rows of 0..{self.n_trials - 1}")
+        for b, seed in zip(idx.tolist(), seeds, strict=True):
+            cfg = self.configs[b]
+            fresh = TrialSeeds.from_seed(seed)
+            layout = place_resources(cfg, np.random.default_rng(fresh.layout), self.arenas[b])
+            if len(layout) > self.items.shape[1]:
+                raise ValueError(f"reset_trials: seed {seed} places more items than row {b} holds")
+            self.trial_seeds[b] = fresh
+            self._seed_array[b] = fresh.seed
+            self.layouts[b] = layout
+        # every per-trial array back to what _build allocates
+        empty_pher = np.zeros(1, dtype=S.PHEROMONE)
+        empty_pher["t"] = S.EMPTY_SLOT
+        empty_pher["t_laid"] = S.EMPTY_SLOT
+        for name in ("robots", "rng", "trials", "items", "ialive", "cstart", "citems", "tick", "ev", "ev_n"):
+            getattr(self, name)[idx] = 0
+        for name in ("nest_dep", "nest_queue", "nest_band"):
+            getattr(self, name)[idx] = 0
+        self.pher[idx] = empty_pher[0]
+        if self.record_every > 0:
+            self.fr_pose[:, idx] = 0
+            self.fr_int[:, idx] = 0
+            self.fr_trial[:, idx] = 0
+        for b in idx.tolist():
+            self._fill_trial(b, None)
+        # init_robots runs over every trial of the batch it gets: give it only the fresh rows
+        part = self.batch._replace(robots=self.robots[idx], rng=self.rng[idx], trials=self.trials[idx])
+        driver.init_robots(part)
+        self.robots[idx] = part.robots
+        self.rng[idx] = part.rng
+        self.trials[idx] = part.trials
 
     # --- the loop ------------------------------------------------------------------------------------
     @property
@@ -370,7 +426,7 @@ class Simulation:
             uniforms=rows["u"].copy(),
             p_r=self.trials["p_r"][b],
             lambda_sf=self.trials["lambda_sf"][b],
-            seeds=np.array([self.trial_seeds[i].seed for i in b], dtype=np.int64),
+            seeds=self._seed_array[b],
             t_q=float(self.consts[0]["t_q"]),
             check_period=self.check_every * self.dt,
         )
@@ -403,26 +459,51 @@ class Simulation:
         robot whose release time has already come to its trial's next logic (a pipelined answer)."""
         if len(actions.action) != len(batch):
             raise ValueError(f"{len(actions.action)} actions for {len(batch)} requests")
-        if len(batch) == 0:
+        self.apply_rows(
+            batch.trial, batch.robot, batch.event, batch.time, actions.action, actions.pheromone,
+            actions.latency, execute_due,
+        )  # fmt: skip
+
+    def apply_rows(
+        self,
+        trial: np.ndarray,
+        robot: np.ndarray,
+        event: np.ndarray,
+        time: np.ndarray,
+        action: np.ndarray,
+        pheromone: np.ndarray,
+        latency: np.ndarray | None = None,
+        execute_due: bool = True,
+    ) -> None:
+        """``apply`` for requests given by their columns (trial, robot, event and request time, as a
+        DecisionBatch has them), one answer each: for callers that keep the rows of several batches
+        (a vector environment answers each trial's pause when its last decision is in)."""
+        if len(trial) == 0:
             return
-        act = actions.action.astype(np.int64)
-        if np.any((act < 0) | (act >= len(Action))) or not np.all(_ALLOWED_TABLE[batch.event, act]):
+        # the kernel is compiled for contiguous int64 / float64 columns (other types would compile again)
+        trial = np.ascontiguousarray(trial, dtype=np.int64)
+        robot = np.ascontiguousarray(robot, dtype=np.int64)
+        act = np.ascontiguousarray(action, dtype=np.int64)
+        event = np.asarray(event, dtype=np.int64)
+        if np.any((act < 0) | (act >= len(Action))) or not np.all(_ALLOWED_TABLE[event, act]):
             bad = [
                 (Event(int(e)).name, int(a))
-                for e, a in zip(batch.event, act, strict=True)
+                for e, a in zip(event, act, strict=True)
                 if not (0 <= a < len(Action) and _ALLOWED_TABLE[e, a])
             ]
             raise ValueError(f"actions not allowed for their events: {bad[:5]}")
-        if np.any(self.robots["req"][batch.trial, batch.robot] != S.REQ_OUT):
+        if np.any(self.robots["req"][trial, robot] != S.REQ_OUT):
             raise ValueError("apply() got an answer for a robot with no outstanding request")
-        latency = np.maximum(actions.latency.astype(np.float64), 0.0)
+        if latency is None:
+            latency = np.zeros(len(trial))
+        latency = np.maximum(np.asarray(latency, dtype=np.float64), 0.0)
         if not np.all(np.isfinite(latency)):
             raise ValueError("latency must be finite")
-        release = batch.time + latency
-        now = self.tick[batch.trial] * self.dt
+        release = np.ascontiguousarray(time, dtype=np.float64) + latency
+        now = self.tick[trial] * self.dt
         apply_actions(
-            self.batch, batch.trial, batch.robot, act.astype(np.int64), actions.pheromone.astype(np.int64),
-            release, now.astype(np.float64), bool(execute_due),
+            self.batch, trial, robot, act, np.ascontiguousarray(pheromone, dtype=np.int64), release,
+            now.astype(np.float64), bool(execute_due),
         )  # fmt: skip
 
     def run(self, policy, progress=None) -> list[TrialResult]:
