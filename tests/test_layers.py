@@ -20,15 +20,16 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "llmforage"
 
 #: Bottom to top; a subpackage may import its own layer's others (tuning <-> experiments) and any below.
-#: ``env`` and ``testing`` are the design's layers that may not exist yet.
+#: ``envs`` sits right above ``decisions``: it may import config, world, engine and decisions only, and
+#: policies (a learned one) and training above may import it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("config",),
     ("world",),
     ("engine",),
     ("decisions",),
+    ("envs",),
     ("llm",),
     ("policies",),
-    ("env",),
     ("tuning", "experiments"),
     ("viz",),
     ("testing",),
