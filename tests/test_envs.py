@@ -8,6 +8,7 @@ decision shows, and pay out rewards that sum to the deposits.
 
 from __future__ import annotations
 
+import itertools
 import sys
 from collections import defaultdict
 
@@ -16,12 +17,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, seed_test
 
-from llmforage.config import paper_training_cell
+from llmforage.config import paper_cell, paper_training_cell
 from llmforage.decisions import observations_from_batch
 from llmforage.decisions.features import INDEX, N_ACTIONS, action_masks
 from llmforage.engine.codes import Action
 from llmforage.engine.sim import Simulation
-from llmforage.envs.core import decision_config
+from llmforage.envs.core import DecisionStream, decision_config
 from llmforage.envs.pettingzoo import ForagingAECEnv, env, raw_env
 from llmforage.envs.single import DecisionEnv
 from llmforage.envs.vector import DecisionVectorEnv
@@ -39,6 +40,20 @@ TRIAL_ARRAYS = (
 
 def short_cell(duration: float = DURATION):
     return decision_config(paper_training_cell(duration=duration))
+
+
+def crowded_cell():
+    """10 robots on 6 x 6 m with a 0.5 s tick: several robots often reach decision points at one tick, so
+    a sub-environment shows a pause's decisions one after the other while its trial waits."""
+    return decision_config(paper_cell(10, 6.0, "powerlaw", duration=600.0, tick=0.5))
+
+
+CELLS = {"training": short_cell, "crowded": crowded_cell}
+
+
+def same_tick_pairs(times: list[float]) -> int:
+    """Consecutive decisions of one trial at the same time: the later waited for the earlier's answer."""
+    return sum(a == b for a, b in itertools.pairwise(times))
 
 
 class Recorder:
@@ -175,8 +190,9 @@ def first_episodes(env, policy=None, whitelist: str = "paper"):
     return episode, final, new_seeds
 
 
-def test_vector_env_with_the_rules_gives_the_deposits_and_prompts_of_simulation_run():
-    cfg = short_cell()
+@pytest.mark.parametrize("cell", sorted(CELLS))
+def test_vector_env_with_the_rules_gives_the_deposits_and_prompts_of_simulation_run(cell):
+    cfg = CELLS[cell]()
     seeds = [100, 101, 102, 103]
     recorder = Recorder()
     expected = Simulation([cfg] * 4, seeds).run(recorder)
@@ -198,6 +214,8 @@ def test_vector_env_with_the_rules_gives_the_deposits_and_prompts_of_simulation_
             assert body["robot_id"] == f"tb0_{robot}"
             assert round(time, 2) == body["sim_time_sec"]
     assert all(r.deposited > 0 for r in expected)
+    if cell == "crowded":
+        assert sum(same_tick_pairs(episode[i]["time"]) for i in range(4)) >= 5
     # autoresets take the next unused seeds, in order of sub-environment within a step
     assert len(new_seeds) >= 4 and new_seeds == list(range(104, 104 + len(new_seeds)))
 
@@ -255,9 +273,35 @@ def test_masked_action_fallback_is_the_cpfa_choice():
     assert deposited == [r.deposited for r in expected]
 
 
+def test_spare_trials_change_nothing_but_the_speed():
+    """The vector environment keeps spare trials of the next seeds for its autoresets; with none, one or
+    three, the same actions give the same observations, rewards, ends and seeds, step for step."""
+    traces = []
+    for spares in (0, 1, 3):
+        stream = DecisionStream(short_cell(150.0), 3, spares=spares, seed=5)
+        stream.start()
+        rng = np.random.default_rng(0)
+        trace = []
+        for _ in range(150):
+            obs, mask = stream.current()
+            actions = np.argmax(np.where(mask, rng.random(mask.shape), -1.0), axis=1)
+            ended, _ = stream.answer(actions)
+            team, own = stream.credit()
+            trace.append((obs, team, own, ended, stream.trial_seeds().copy()))
+            if ended.any():
+                stream.autoreset(ended)
+        traces.append(trace)
+    assert sum(int(step[3].sum()) for step in traces[0]) >= 12  # many autoresets, some at once
+    for other in traces[1:]:
+        for mine, first in zip(other, traces[0], strict=True):
+            for a, b in zip(mine, first, strict=True):
+                assert np.array_equal(a, b)
+
+
 # --- the single environment -----------------------------------------------------------------------
-def test_single_env_with_the_rules_gives_the_deposits_of_simulation_run():
-    cfg = short_cell()
+@pytest.mark.parametrize("cell", sorted(CELLS))
+def test_single_env_with_the_rules_gives_the_deposits_of_simulation_run(cell):
+    cfg = CELLS[cell]()
     expected = Simulation([cfg], [31]).run(RulesPolicy())[0]
     env = DecisionEnv(cfg, seed=31)
     obs, info = env.reset()
@@ -291,14 +335,18 @@ def test_pettingzoo_api_test_and_seed_test():
     seed_test(lambda: env(short_cell(200.0), reward="robot"), num_cycles=500)
 
 
-@pytest.mark.parametrize("reward", ["team", "robot"])
-def test_pettingzoo_with_the_rules_gives_the_deposits_and_the_rewards_sum_to_them(reward):
-    cfg = short_cell()
+@pytest.mark.parametrize(
+    ("cell", "reward"), [("training", "team"), ("training", "robot"), ("crowded", "robot")]
+)
+def test_pettingzoo_with_the_rules_gives_the_deposits_and_the_rewards_sum_to_them(cell, reward):
+    cfg = CELLS[cell]()
+    robots = cfg.trial.robots
     expected = Simulation([cfg], [61]).run(RulesPolicy())[0]
     aec = raw_env(cfg, seed=61, reward=reward)
     aec.reset()
     totals = defaultdict(float)
     decisions = 0
+    times = []
     for agent in aec.agent_iter():
         observation, reward_so_far, terminated, truncated, info = aec.last()
         totals[agent] += reward_so_far
@@ -313,13 +361,16 @@ def test_pettingzoo_with_the_rules_gives_the_deposits_and_the_rewards_sum_to_the
         # only the selected robot may act
         others = [a for a in aec.agents if a != agent]
         assert not any(aec.observe(a)["action_mask"].any() for a in others)
+        times.append(float(decision.time[0]))
         aec.step(int(RulesPolicy().decide(decision).action[0]))
         decisions += 1
     assert decisions == expected.requests
+    if cell == "crowded":
+        assert same_tick_pairs(times) >= 1
     if reward == "team":
         assert set(totals.values()) == {float(expected.deposited)}
     else:
-        assert [totals[f"tb0_{k}"] for k in range(6)] == [float(d) for d in expected.deposits_by_robot]
+        assert [totals[f"tb0_{k}"] for k in range(robots)] == [float(d) for d in expected.deposits_by_robot]
         assert sum(totals.values()) == expected.deposited
 
 

@@ -26,10 +26,9 @@ import numpy as np
 
 from llmforage.config.models import SimConfig
 from llmforage.config.presets import paper_training_cell
-from llmforage.decisions.features import N_ACTIONS
+from llmforage.decisions.features import N_ACTIONS, N_FEATURES
 from llmforage.decisions.observation import robot_id
-from llmforage.engine.requests import DecisionBatch
-from llmforage.envs.core import MISSING_EXTRA, DecisionStream, SeedPlan, check_choice
+from llmforage.envs.core import MISSING_EXTRA, StreamEnv
 
 try:
     from gymnasium import spaces
@@ -42,7 +41,7 @@ except ImportError as error:  # the optional extra
 REWARDS = ("team", "robot")
 
 
-class ForagingAECEnv(AECEnv):
+class ForagingAECEnv(StreamEnv, AECEnv):
     """The robots of one trial of ``config`` as AEC agents; see the module docstring.
 
     ``reset(seed=s)`` runs the trial of seed s; each later unseeded reset takes the next seed; an unseeded
@@ -57,6 +56,7 @@ class ForagingAECEnv(AECEnv):
         "render_modes": [],
         "is_parallelizable": False,
     }
+    REWARDS = REWARDS
 
     def __init__(
         self,
@@ -67,21 +67,16 @@ class ForagingAECEnv(AECEnv):
         whitelist: str = "paper",
         masked_action: str = "raise",
     ) -> None:
-        super().__init__()
-        self.reward = check_choice("reward", reward, REWARDS)
-        self._stream = DecisionStream(config, 1, whitelist, masked_action)
-        self._seeds = SeedPlan(seed)
-        self.config = self._stream.config
-        self.whitelist = whitelist
-        self.masked_action = masked_action
-        self.render_mode = None
-        self.possible_agents = [robot_id(k) for k in range(self._stream.robots)]
+        AECEnv.__init__(self)
+        self._setup(config, 1, seed, reward, whitelist, masked_action)
+        robots = self._stream.robots
+        self.possible_agents = [robot_id(k) for k in range(robots)]
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
         # one space object per agent (PettingZoo seeds each agent's own)
         self.observation_spaces = {
             agent: spaces.Dict(
                 {
-                    "observation": spaces.Box(-np.inf, np.inf, self._stream.obs.shape[2:], np.float32),
+                    "observation": spaces.Box(-np.inf, np.inf, (N_FEATURES,), np.float32),
                     "action_mask": spaces.Box(0, 1, (N_ACTIONS,), np.int8),
                 }
             )
@@ -89,8 +84,7 @@ class ForagingAECEnv(AECEnv):
         }
         self.action_spaces = {agent: spaces.Discrete(N_ACTIONS) for agent in self.possible_agents}
         self.agents: list[str] = []
-        self._latest = np.zeros(self._stream.obs.shape[1:], dtype=np.float32)
-        self._over = True
+        self._latest = np.zeros((robots, N_FEATURES), dtype=np.float32)
 
     def observation_space(self, agent: str) -> spaces.Dict:
         return self.observation_spaces[agent]
@@ -99,8 +93,7 @@ class ForagingAECEnv(AECEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
-        stream = self._stream
-        stream.start(self._seeds.take(1, seed))
+        self._stream.start(seed)
         self._over = False
         self._latest[:] = 0.0
         self._note_pause()
@@ -123,15 +116,13 @@ class ForagingAECEnv(AECEnv):
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)
             return
-        stream = self._stream
         if action is None:
             raise ValueError(f"action = None for {agent}, which has a decision to take")
-        a = np.asarray(action)
-        if a.shape not in ((), (1,)):
-            raise ValueError(f"action: expected one action code, got shape {a.shape}")
+        stream = self._stream
+        row = stream.row[0]
+        before = int(stream.cursor[row])
+        ended, _ = stream.answer(stream.one_action(action), "action")
         self._cumulative_rewards[agent] = 0.0
-        before = int(stream.cursor[0])
-        ended, _ = stream.answer(stream.check_actions(a.reshape(1), "action"), "action")
         team, own = stream.credit()
         if self.reward == "team":
             self.rewards = dict.fromkeys(self.agents, float(team[0]))
@@ -142,22 +133,11 @@ class ForagingAECEnv(AECEnv):
             self.truncations = dict.fromkeys(self.agents, True)
             self.agent_selection = self.agents[0]
         else:
-            if int(stream.cursor[0]) <= before:  # a new pause began
+            if int(stream.cursor[row]) <= before:  # a new pause began
                 self._note_pause()
             self.agent_selection = self._selected()
         self.infos = self._infos()
         self._accumulate_rewards()
-
-    def pending_decisions(self) -> DecisionBatch:
-        """``agent_selection``'s decision as the engine's one-row DecisionBatch."""
-        if self._stream.sim is None or self._over:
-            raise RuntimeError("ForagingAECEnv: no decision is pending; call reset()")
-        return self._stream.pending_decisions()
-
-    @property
-    def simulation(self):
-        """The engine's Simulation of the current trial (read it; do not step it)."""
-        return self._stream.sim
 
     def close(self) -> None:
         self._stream.sim = None
@@ -166,18 +146,18 @@ class ForagingAECEnv(AECEnv):
     def _note_pause(self) -> None:
         """The robots of the pause just begun: their decision is now their latest observation."""
         stream = self._stream
-        n = int(stream.pending[0])
-        self._latest[stream.robot[0, :n]] = stream.obs[0, :n]
+        row = stream.row[0]
+        n = int(stream.pending[row])
+        self._latest[stream.robot[row, :n]] = stream.obs[row, :n]
 
     def _selected(self) -> str:
-        stream = self._stream
-        return self.possible_agents[int(stream.robot[0, stream.cursor[0]])]
+        return self.possible_agents[int(self._stream.shown()[0][0])]
 
     def _infos(self) -> dict[str, dict]:
-        sim = self._stream.sim
-        seed = int(sim._seed_array[0])
-        team = int(sim.trials["deposited"][0])
-        own = sim.robots["deposits"][0]
+        stream = self._stream
+        seed = int(stream.trial_seeds()[0])
+        team = int(stream.deposited()[0])
+        own = stream.sim.robots["deposits"][stream.row[0]]
         return {
             agent: {"trial_seed": seed, "deposited": int(own[self._index[agent]]), "team_deposited": team}
             for agent in self.agents

@@ -13,8 +13,7 @@ import numpy as np
 
 from llmforage.config.models import SimConfig
 from llmforage.decisions.features import N_ACTIONS
-from llmforage.engine.requests import DecisionBatch
-from llmforage.envs.core import MISSING_EXTRA, DecisionStream, SeedPlan, check_choice
+from llmforage.envs.core import MISSING_EXTRA, StreamEnv
 from llmforage.envs.vector import _REWARD_HINT, REWARDS, observation_space
 
 try:
@@ -24,7 +23,7 @@ except ImportError as error:  # the optional extra
     raise ImportError(MISSING_EXTRA) from error
 
 
-class DecisionEnv(gymnasium.Env):
+class DecisionEnv(StreamEnv, gymnasium.Env):
     """One trial of ``config``; each step answers the decision shown.
 
     - ``reset(seed=s)``: the trial of seed s; each later unseeded reset takes the next seed (s + 1, ...).
@@ -39,6 +38,8 @@ class DecisionEnv(gymnasium.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": []}
+    REWARDS = REWARDS
+    REWARD_HINT = _REWARD_HINT
 
     def __init__(
         self,
@@ -49,40 +50,27 @@ class DecisionEnv(gymnasium.Env):
         whitelist: str = "paper",
         masked_action: str = "raise",
     ) -> None:
-        self.reward = check_choice("reward", reward, REWARDS, _REWARD_HINT)
-        self._stream = DecisionStream(config, 1, whitelist, masked_action)
-        self._seeds = SeedPlan(seed)
-        self.config = self._stream.config
-        self.whitelist = whitelist
-        self.masked_action = masked_action
+        self._setup(config, 1, seed, reward, whitelist, masked_action)
         self.observation_space = observation_space()
         self.action_space = spaces.Discrete(N_ACTIONS)
-        self.render_mode = None
-        self._over = True
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         if options:
             raise ValueError(f"options = {options!r}: DecisionEnv takes no reset options")
         super().reset(seed=seed)
-        self._stream.start(self._seeds.take(1, seed))
+        self._stream.start(seed)
         self._over = False
         return self._observe(False)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self._require_decision()
         stream = self._stream
-        if stream.sim is None:
-            raise RuntimeError("DecisionEnv: call reset() before step()")
-        if self._over:
-            raise RuntimeError("DecisionEnv: the trial has ended; call reset()")
-        a = np.asarray(action)
-        if a.shape not in ((), (1,)):
-            raise ValueError(f"action: expected one action code, got shape {a.shape}")
-        ended, masked_out = stream.answer(stream.check_actions(a.reshape(1), "action"), "action")
+        ended, masked_out = stream.answer(stream.one_action(action), "action")
         team, _ = stream.credit()
         self._over = bool(ended[0])
         obs, info = self._observe(bool(masked_out[0]))
         if self._over:
-            info["decisions"] = int(stream.decisions[0])
+            info["decisions"] = int(stream.decisions[stream.row[0]])
         return obs, float(team[0]), False, self._over, info
 
     def action_masks(self) -> np.ndarray:
@@ -93,34 +81,23 @@ class DecisionEnv(gymnasium.Env):
             return np.zeros(N_ACTIONS, dtype=bool)
         return self._stream.current()[1][0]
 
-    def pending_decisions(self) -> DecisionBatch:
-        """The current decision as the engine's one-row DecisionBatch (any llmforage policy answers it)."""
-        if self._stream.sim is None or self._over:
-            raise RuntimeError("DecisionEnv: no decision is pending; call reset()")
-        return self._stream.pending_decisions()
-
-    @property
-    def simulation(self):
-        """The engine's Simulation of the current trial (read it; do not step it)."""
-        return self._stream.sim
-
     def close(self) -> None:
         self._stream.sim = None
-        self._over = True
 
     def _observe(self, masked_out: bool) -> tuple[np.ndarray, dict]:
         stream = self._stream
         # once the trial has ended, the decision just answered (its rows stay: no pause followed)
-        c = int(stream.answered[0] if self._over else stream.cursor[0])
+        r = stream.row[0]
+        c = int(stream.answered[r] if self._over else stream.cursor[r])
         info = {
-            "trial_seed": int(stream.sim._seed_array[0]),
-            "robot": int(stream.robot[0, c]),
-            "event": int(stream.event[0, c]),
-            "time": float(stream.time[0, c]),
-            "deposited": int(stream.sim.trials["deposited"][0]),
+            "trial_seed": int(stream.trial_seeds()[0]),
+            "robot": int(stream.robot[r, c]),
+            "event": int(stream.event[r, c]),
+            "time": float(stream.time[r, c]),
+            "deposited": int(stream.deposited()[0]),
             "masked_out": masked_out,
         }
-        return stream.obs[0, c].copy(), info
+        return stream.obs[r, c].copy(), info
 
 
 __all__ = ["DecisionEnv"]

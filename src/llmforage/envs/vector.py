@@ -22,8 +22,7 @@ import numpy as np
 
 from llmforage.config.models import SimConfig
 from llmforage.decisions.features import N_ACTIONS, N_FEATURES
-from llmforage.engine.requests import DecisionBatch
-from llmforage.envs.core import MISSING_EXTRA, DecisionStream, SeedPlan, check_choice
+from llmforage.envs.core import MISSING_EXTRA, StreamEnv
 
 try:
     from gymnasium import spaces
@@ -45,7 +44,7 @@ def observation_space() -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, (N_FEATURES,), np.float32)
 
 
-class DecisionVectorEnv(VectorEnv):
+class DecisionVectorEnv(StreamEnv, VectorEnv):
     """``num_envs`` trials of ``config`` stepping together; see the module docstring.
 
     - ``reset(seed=s)``: trial i gets seed s + i; later episodes (autoresets, unseeded resets) take the
@@ -54,14 +53,19 @@ class DecisionVectorEnv(VectorEnv):
       is in ``infos["trial_seed"]``.
     - ``step(actions)``: one action code (engine.codes.Action) per sub-environment, allowed by its
       ``action_masks()`` row; an action the mask rules out raises ValueError naming it and the allowed
-      ones (``masked_action="raise"``), or is replaced by the CPFA's choice for that decision and
-      flagged in ``infos["masked_out"]`` (``masked_action="fallback"``).
+      ones (``masked_action="raise"``; nothing of the step happens), or is replaced by the CPFA's choice
+      for that decision and flagged in ``infos["masked_out"]`` (``masked_action="fallback"``).
     - reward: the trial's deposits credited from the previous observation of that sub-environment (the
       start of its trial, for its first step) to the next one; over an episode they sum to the trial's
       deposits.  ``terminations`` are always False; the trial's end is a time limit (``truncations``).
+
+    The Simulation holds ``num_envs // 8`` (at least one) spare trials of the next seeds besides
+    (envs.core.DecisionStream): they change nothing but the speed of an autoreset.
     """
 
     metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    REWARDS = REWARDS
+    REWARD_HINT = _REWARD_HINT
 
     def __init__(
         self,
@@ -73,83 +77,57 @@ class DecisionVectorEnv(VectorEnv):
         whitelist: str = "paper",
         masked_action: str = "raise",
     ) -> None:
-        self.reward = check_choice("reward", reward, REWARDS, _REWARD_HINT)
-        self._stream = DecisionStream(config, num_envs, whitelist, masked_action)
-        self._seeds = SeedPlan(seed)
-        self.config = self._stream.config
-        self.whitelist = whitelist
-        self.masked_action = masked_action
+        self._setup(config, num_envs, seed, reward, whitelist, masked_action, spares=None)
         self.num_envs = self._stream.n
         self.single_observation_space = observation_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.single_action_space = spaces.Discrete(N_ACTIONS)
         self.action_space = spaces.MultiDiscrete([N_ACTIONS] * self.num_envs)
-        self.render_mode = None
         self._true = np.ones(self.num_envs, dtype=bool)
 
-    # --- the Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         if options:
             raise ValueError(f"options = {options!r}: DecisionVectorEnv takes no reset options")
         super().reset(seed=seed)
-        self._stream.start(self._seeds.take(self.num_envs, seed))
+        self._stream.start(seed)
+        self._over = False
         return self._observe(np.zeros(self.num_envs, dtype=bool))
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        self._require_decision()
         stream = self._stream
-        if stream.sim is None:
-            raise RuntimeError("DecisionVectorEnv: call reset() before step()")
-        actions = stream.check_actions(actions, "actions")
-        ended, masked_out = stream.answer(actions)
+        ended, masked_out = stream.answer(stream.check_actions(actions, "actions"))
         team, _ = stream.credit()
-        rewards = team.astype(np.float32)
-        truncations = ended.copy()
         final = None
         if ended.any():
             final = self._final(ended)
-            rows = np.flatnonzero(ended)
             # a new episode's deposits before its first decision are credited in its first step
-            stream.restart(rows, self._seeds.take(len(rows)))
+            stream.autoreset(ended)
         obs, infos = self._observe(masked_out)
         if final is not None:
             infos.update(final)
-        return obs, rewards, np.zeros(self.num_envs, dtype=bool), truncations, infos
+        return obs, team.astype(np.float32), np.zeros(self.num_envs, dtype=bool), ended, infos
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 5) bool: the actions each sub-environment's current decision allows (MaskablePPO's
         convention)."""
-        self._check_started()
+        self._require_decision()
         return self._stream.current()[1]
-
-    def pending_decisions(self) -> DecisionBatch:
-        """Row i: sub-environment i's current decision as the engine's DecisionBatch row, which any policy
-        of llmforage.policies answers (``RulesPolicy().decide(env.pending_decisions()).action``)."""
-        self._check_started()
-        return self._stream.pending_decisions()
-
-    @property
-    def simulation(self):
-        """The engine's Simulation of the current trials (read it; do not step it)."""
-        return self._stream.sim
 
     def close_extras(self, **kwargs) -> None:
         self._stream.sim = None
 
     # --- helpers -------------------------------------------------------------------------------------
-    def _check_started(self) -> None:
-        if self._stream.sim is None:
-            raise RuntimeError("DecisionVectorEnv: call reset() first")
-
     def _observe(self, masked_out: np.ndarray) -> tuple[np.ndarray, dict]:
         stream = self._stream
-        rows, cursor = stream._rows, stream.cursor
-        obs = stream.obs[rows, cursor]
+        obs, _ = stream.current()
+        robot, event, time = stream.shown()
         infos = {
-            "trial_seed": stream.sim._seed_array.copy(),
-            "robot": stream.robot[rows, cursor],
-            "event": stream.event[rows, cursor],
-            "time": stream.time[rows, cursor],
-            "deposited": stream.sim.trials["deposited"].copy(),
+            "trial_seed": stream.trial_seeds(),
+            "robot": robot,
+            "event": event,
+            "time": time,
+            "deposited": stream.deposited(),
             "masked_out": masked_out,
         }
         for key in INFO_KEYS:
@@ -160,15 +138,16 @@ class DecisionVectorEnv(VectorEnv):
         """The ended episodes' last observation (the decision just answered: no decision follows the end
         of a trial) and their totals, in Gymnasium's same-step form."""
         stream = self._stream
-        rows = np.flatnonzero(ended)
+        subs = np.flatnonzero(ended)
         final_obs = np.empty(self.num_envs, dtype=object)
-        for row, slot in zip(rows.tolist(), stream.answered[rows].tolist(), strict=True):
-            final_obs[row] = stream.obs[row, slot].copy()
+        for sub, obs in zip(subs.tolist(), stream.answered_obs(subs), strict=True):
+            final_obs[sub] = obs
+        rows = stream.row
         final_info = {
-            "trial_seed": np.where(ended, stream.sim._seed_array, 0),
-            "deposited": np.where(ended, stream.sim.trials["deposited"], 0),
-            "decisions": np.where(ended, stream.decisions, 0),
-            "time": np.where(ended, stream.sim.times, 0.0),
+            "trial_seed": np.where(ended, stream.trial_seeds(), 0),
+            "deposited": np.where(ended, stream.deposited(), 0),
+            "decisions": np.where(ended, stream.decisions[rows], 0),
+            "time": np.where(ended, stream.sim.times[rows], 0.0),
         }
         for key in list(final_info):
             final_info[f"_{key}"] = ended.copy()
