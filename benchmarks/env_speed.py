@@ -3,18 +3,21 @@ engine making the same decisions.
 
 64 trials of the paper's training cell (6 robots, 8 x 8 m, 128 powerlaw) for 1200 s step together in one
 DecisionVectorEnv, answered with random allowed actions from a seeded numpy generator, until every
-sub-environment has finished its first episode (early finishers autoreset and go on deciding, and those
-decisions count too).  In the same run, alternated with it, best of ``--repeat`` each:
+sub-environment has ended ``--episodes`` episodes (default 3; autoresets start the next ones, and every
+decision counts, those of the episodes still running at the end too).  In the same run, alternated with
+it, best of ``--repeat`` each:
 
-- ``engine``: the same 64 trials through ``Simulation.run`` with a policy object that answers each trial's
-  decisions with the env's choices for that trial's first episode, in order (its deposits must equal the
-  env's: the check is part of the benchmark);
+- ``engine``: the same trials (for each episode index, the 64 trials the sub-environments ran) through
+  ``Simulation.run`` with a policy object that answers each trial's decisions with the env's choices, in
+  order; its deposits must equal the env's (the check is part of the benchmark);
 - ``cpfa``: the engine's own CPFA run (CPFAPolicy, starvation off) of the same trials.
 
-``overhead`` is the env's wall time per decision over the engine's, minus 1.  Compilation is excluded (a
+``overhead`` is the env's wall time per decision over the engine's, minus 1.  With ``--episodes 1`` the
+env also pays for the 64 trials it autoresets and abandons at the end (their layouts, their first
+decisions), which the engine does not run: more episodes leave less of that.  Compilation is excluded (a
 warm-up first).  Prints one JSON object.
 
-    .venv/bin/python benchmarks/env_speed.py [--trials 64] [--duration 1200] [--repeat 3]
+    .venv/bin/python benchmarks/env_speed.py [--trials 64] [--duration 1200] [--episodes 3] [--repeat 3]
 """
 
 from __future__ import annotations
