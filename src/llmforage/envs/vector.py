@@ -2,16 +2,16 @@
 (docs/envs.md, "The environments").
 
 One controller decides for whichever robot of a trial is at a decision point (the shared-parameter
-view): sub-environment i is trial i, and each step answers the decision it shows.  The trials step
-together in one engine call, each on its own clock; a trial whose pause is fully answered advances to its
-next decision point while the others wait at theirs.
+view): each sub-environment runs one trial at a time, and each step answers the decision it shows.  The
+trials step together in one engine call, each on its own clock; a trial whose pause is fully answered
+advances to its next decision point while the others wait at theirs.
 
 Autoreset is Gymnasium's **same-step** mode (``metadata["autoreset_mode"] = AutoresetMode.SAME_STEP``,
-docs/envs.md, "Autoreset"): in the step where trial i reaches its end, ``truncations[i]`` is True,
-``rewards[i]`` is the ended episode's last reward, the observation is the first decision of the next
-episode (a fresh trial of the next unused seed, put into row i while the others go on), and
-``infos["final_obs"][i]`` (also ``infos["final_observation"]``) and ``infos["final_info"]`` describe the
-end of the episode.
+docs/envs.md, "Autoreset"): in the step where sub-environment i's trial reaches its end,
+``truncations[i]`` is True, ``rewards[i]`` is the ended episode's last reward, the observation is the
+first decision of the next episode (a fresh trial of the next unused seed, which has waited at its first
+decision as a spare, while the others go on), and ``infos["final_obs"][i]`` (also
+``infos["final_observation"]``) and ``infos["final_info"]`` describe the end of the episode.
 """
 
 from __future__ import annotations
