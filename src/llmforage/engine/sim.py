@@ -358,6 +358,11 @@ class Simulation:
     def times(self) -> np.ndarray:
         return self.tick * self.dt
 
+    @property
+    def seeds(self) -> np.ndarray:
+        """Each trial's seed (int64, a copy), as ``trial_seeds[b].seed``."""
+        return self._seed_array.copy()
+
     def advance(self, until: float | np.ndarray | None = None) -> DecisionBatch:
         """Step every trial until some robots reach a decision point (each trial pauses at the first tick
         whose logic raised requests) or the trial reaches ``until`` seconds / its end.  Returns the new

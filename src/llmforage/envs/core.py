@@ -162,7 +162,7 @@ class DecisionStream:
     def start(self, seed: int | None = None) -> None:
         """A fresh Simulation: sub-environment i gets the i-th seed of the plan (the spares' seeds come
         first on an unseeded restart: no episode used them), every trial advanced to its first decision."""
-        unused = [] if seed is not None or self.sim is None else self.sim._seed_array[self._spares].tolist()
+        unused = [] if seed is not None or self.sim is None else self.sim.seeds[self._spares].tolist()
         seeds = unused + self.plan.take(self.total - len(unused), seed)
         self.sim = Simulation([self.config] * self.total, seeds)
         self.row = np.arange(self.n)
@@ -196,7 +196,7 @@ class DecisionStream:
     def _check_started(self, rows: np.ndarray) -> None:
         empty = rows[self.pending[rows] == 0]
         if len(empty):
-            seed = int(self.sim._seed_array[int(empty[0])])
+            seed = int(self.sim.seeds[int(empty[0])])
             raise ValueError(
                 f"trial.duration = {self.config.trial.duration:g} s: the trial of seed {seed} ends before "
                 "any robot reaches a decision point; a longer duration gives an episode"
@@ -221,7 +221,7 @@ class DecisionStream:
         return self.obs[rows, self.answered[rows]]
 
     def trial_seeds(self) -> np.ndarray:
-        return self.sim._seed_array[self.row]
+        return self.sim.seeds[self.row]
 
     def deposited(self) -> np.ndarray:
         return self.sim.trials["deposited"][self.row]
