@@ -12,7 +12,8 @@ it, best of ``--repeat`` each:
   order; its deposits must equal the env's (the check is part of the benchmark);
 - ``cpfa``: the engine's own CPFA run (CPFAPolicy, starvation off) of the same trials.
 
-``overhead`` is the env's wall time per decision over the engine's, minus 1.  With ``--episodes 1`` the
+``overhead`` is the env's wall time per decision over the engine's, minus 1 (``overhead_cpu`` the same in
+CPU seconds of all threads, steadier on a machine others load too).  With ``--episodes 1`` the
 env also pays for the 64 trials it autoresets and abandons at the end (their layouts, their first
 decisions), which the engine does not run: more episodes leave less of that.  Compilation is excluded (a
 warm-up first).  Prints one JSON object.
@@ -61,7 +62,7 @@ def run_env(cfg, trials: int, base_seed: int, action_seed: int, episodes: int) -
     """The env until every sub-environment has ended ``episodes`` episodes; for each episode index k, the
     seeds of the sub-environments' k-th episodes, their choices in order and their deposits."""
     rng = np.random.default_rng(action_seed)
-    started = time.perf_counter()
+    started = time.perf_counter(), time.process_time()
     env = DecisionVectorEnv(cfg, trials, seed=base_seed)
     _, info = env.reset()
     ended = np.zeros(trials, dtype=np.int64)  # episodes each sub-environment has ended
@@ -80,7 +81,7 @@ def run_env(cfg, trials: int, base_seed: int, action_seed: int, episodes: int) -
             rows = np.flatnonzero(truncations & (ended < episodes))
             deposited[ended[rows], rows] = info["final_info"]["deposited"][rows]
             ended += truncations
-    wall = time.perf_counter() - started
+    took = elapsed(started)
     chosen_a, episode_a, seeds_a = np.array(chosen), np.array(episode), np.array(seeds)
     runs = []
     for k in range(episodes):
@@ -92,13 +93,19 @@ def run_env(cfg, trials: int, base_seed: int, action_seed: int, episodes: int) -
         first_step = np.argmax(alive, axis=0)
         run_seeds = seeds_a[first_step, np.arange(trials)].tolist()
         runs.append({"seeds": run_seeds, "table": table, "lengths": lengths, "deposited": deposited[k]})
-    return {"wall_s": wall, "steps": steps, "decisions": steps * trials, "runs": runs}
+    return {"took": took, "steps": steps, "decisions": steps * trials, "runs": runs}
 
 
-def run_engine(cfg, seeds: list[int], policy) -> tuple[float, list]:
-    started = time.perf_counter()
+def elapsed(started: tuple[float, float]) -> np.ndarray:
+    """(wall, CPU) seconds since ``started`` (perf_counter, process_time): the CPU seconds of all threads
+    vary less than wall time on a machine others load too."""
+    return np.array([time.perf_counter() - started[0], time.process_time() - started[1]])
+
+
+def run_engine(cfg, seeds: list[int], policy) -> tuple[np.ndarray, list]:
+    started = time.perf_counter(), time.process_time()
     results = Simulation([cfg] * len(seeds), seeds).run(policy)
-    return time.perf_counter() - started, results
+    return elapsed(started), results
 
 
 def main() -> None:
@@ -119,33 +126,35 @@ def main() -> None:
         CPFAPolicy()
     )
 
-    best = {"env": np.inf, "engine": np.inf, "cpfa": np.inf}
+    best = {name: np.full(2, np.inf) for name in ("env", "engine", "cpfa")}
     record = None
+    load = [os.getloadavg()[0]]
     for _ in range(args.repeat):
         env_run = run_env(cfg, args.trials, args.seed, args.seed, args.episodes)
         record = record or env_run
         for mine, first in zip(env_run["runs"], record["runs"], strict=True):
             assert np.array_equal(mine["table"], first["table"]), "the env's seeded choices changed"
-        best["env"] = min(best["env"], env_run["wall_s"])
-        wall = 0.0
+        best["env"] = np.minimum(best["env"], env_run["took"])
+        took = np.zeros(2)
         for run in record["runs"]:
             policy = ChosenActions(run["table"], run["lengths"])
-            took, results = run_engine(cfg, run["seeds"], policy)
-            wall += took
+            part, results = run_engine(cfg, run["seeds"], policy)
+            took += part
             assert np.array_equal(policy.used, run["lengths"]), (
                 "the engine asked other decisions than the env"
             )
             assert [r.deposited for r in results] == run["deposited"].tolist(), (
                 "deposits differ from the env's"
             )
-        best["engine"] = min(best["engine"], wall)
-        wall, cpfa_decisions, cpfa_deposited = 0.0, 0, []
+        best["engine"] = np.minimum(best["engine"], took)
+        took, cpfa_decisions, cpfa_deposited = np.zeros(2), 0, []
         for run in record["runs"]:
-            took, results = run_engine(cpfa_cfg, run["seeds"], CPFAPolicy())
-            wall += took
+            part, results = run_engine(cpfa_cfg, run["seeds"], CPFAPolicy())
+            took += part
             cpfa_decisions += sum(r.requests for r in results)
             cpfa_deposited += [r.deposited for r in results]
-        best["cpfa"] = min(best["cpfa"], wall)
+        best["cpfa"] = np.minimum(best["cpfa"], took)
+    load.append(os.getloadavg()[0])
 
     complete = sum(int(run["lengths"].sum()) for run in record["runs"])
     env_rate = record["decisions"] / best["env"]
@@ -153,32 +162,39 @@ def main() -> None:
     report = {
         "benchmark": "env_speed",
         "cores": os.cpu_count(),
+        "load_average_1min": load,
         "trials": args.trials,
         "robots": cfg.trial.robots,
         "duration_s": args.duration,
         "episodes_per_trial": args.episodes,
         "repeat": args.repeat,
         "env": {
-            "wall_s": best["env"],
+            "wall_s": best["env"][0],
+            "cpu_s": best["env"][1],
             "steps": record["steps"],
             "decisions": record["decisions"],
             "decisions_in_complete_episodes": complete,
-            "decisions_per_s": env_rate,
+            "decisions_per_s": env_rate[0],
+            "decisions_per_cpu_s": env_rate[1],
             "mean_deposited": float(np.mean([run["deposited"] for run in record["runs"]])),
         },
         "engine_same_decisions": {
-            "wall_s": best["engine"],
+            "wall_s": best["engine"][0],
+            "cpu_s": best["engine"][1],
             "decisions": complete,
-            "decisions_per_s": engine_rate,
+            "decisions_per_s": engine_rate[0],
+            "decisions_per_cpu_s": engine_rate[1],
             "deposits_equal_env": True,
         },
         "cpfa": {
-            "wall_s": best["cpfa"],
+            "wall_s": best["cpfa"][0],
+            "cpu_s": best["cpfa"][1],
             "decisions": cpfa_decisions,
-            "decisions_per_s": cpfa_decisions / best["cpfa"],
+            "decisions_per_s": cpfa_decisions / best["cpfa"][0],
             "mean_deposited": float(np.mean(cpfa_deposited)),
         },
-        "overhead": engine_rate / env_rate - 1.0,
+        "overhead": engine_rate[0] / env_rate[0] - 1.0,
+        "overhead_cpu": engine_rate[1] / env_rate[1] - 1.0,
     }
     print(json.dumps(report, indent=2))
 
