@@ -20,7 +20,7 @@ LLM_OPTIONS = (
     "backend", "model", "base_url", "latency", "timeout", "concurrency", "response_format",
     "max_failure_rate", "whitelist",
 )  # fmt: skip
-POLICY_OPTIONS = {**{name: {"llm"} for name in LLM_OPTIONS}, "replay": {"replay"}}
+POLICY_OPTIONS = {**{name: {"llm"} for name in LLM_OPTIONS}, "replay": {"replay"}, "weights": {"learned"}}
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,7 @@ class PolicyOptions:
     max_failure_rate: float = 0.5
     whitelist: str = "paper"
     replay: Path | None = None
+    weights: str | None = None
 
 
 def backend_options(
@@ -110,6 +111,8 @@ def policy_spec(
         return llm_spec(options)
     if options.policy == "replay":
         return {"kind": "replay", "records": load_replay(options.replay, seeds)}
+    if options.policy == "learned":
+        return {"kind": "learned", "weights": options.weights or "shipped"}
     return {"kind": options.policy}
 
 

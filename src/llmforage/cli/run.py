@@ -42,7 +42,7 @@ from llmforage.config import DISTRIBUTIONS, SimConfig
 
 TrialsOpt = Annotated[int, typer.Option(help="number of trials")]
 SeedOpt = Annotated[int | None, typer.Option(help="base seed; trial i gets seed + i (default: drawn)")]
-PolicyOpt = Annotated[str, typer.Option(help="cpfa, llm, rules, replay or a registered policy")]
+PolicyOpt = Annotated[str, typer.Option(help="cpfa, llm, rules, replay, learned or a registered policy")]
 BackendOpt = Annotated[str | None, typer.Option(help="LLM backend: embedded, openai, openai-compatible")]
 ModelOpt = Annotated[str | None, typer.Option(help="LLM model name or GGUF path")]
 BaseUrlOpt = Annotated[str | None, typer.Option(help="base URL of an OpenAI-compatible server")]
@@ -70,6 +70,10 @@ WhitelistOpt = Annotated[
     ),
 ]
 ReplayOpt = Annotated[Path | None, typer.Option(help="decision log to replay (--policy replay)")]
+WeightsOpt = Annotated[
+    str | None,
+    typer.Option(help="--policy learned: 'shipped' (the default) or a weights file from llmforage learn"),
+]
 DecisionsLogOpt = Annotated[
     Path | None, typer.Option(help="write the LLM decision log here (JSON lines; --policy llm only)")
 ]
@@ -131,6 +135,7 @@ def run(
     max_failure_rate: FailureRateOpt = 0.5,
     whitelist: WhitelistOpt = "paper",
     replay: ReplayOpt = None,
+    weights: WeightsOpt = None,
     decisions: DecisionsLogOpt = None,
     record: RecordOpt = None,
     record_every: RecordEveryOpt = 10,

@@ -25,7 +25,8 @@ docs/llm-foraging.md, "Experiment protocol").
     max_failure_rate = 0.5 # circuit breaker; openai-compatible backends also take response_format
 
 A policy may also be ``kind = "replay"`` with ``log = "decisions.jsonl"`` (a decision log that
-``llmforage run --policy llm --decisions FILE`` wrote, played back on the same seeds and configuration), or
+``llmforage run --policy llm --decisions FILE`` wrote, played back on the same seeds and configuration),
+``kind = "learned"`` with ``weights = "shipped"`` or a weights file that ``llmforage learn`` wrote, or
 the kind of a policy registered with ``llmforage.policies.register_policy``, its own settings in a
 ``settings = { ... }`` table.
 
@@ -155,6 +156,21 @@ class LLMPolicySpec(_PolicyBase):
         raise ValueError("must be 'measured', 'none' or 'fixed:<seconds >= 0>' (e.g. fixed:6.6)")
 
 
+class LearnedPolicySpec(_PolicyBase):
+    """A learned policy (``llmforage learn`` trains one): an MLP over the observation vector."""
+
+    kind: Literal["learned"]
+    weights: str = Field(
+        "shipped",
+        min_length=1,
+        description="'shipped' or a weights file (.npz), relative to the experiment file",
+    )
+    whitelist: Literal["paper", "feasible"] | None = Field(
+        None, description="mask of the argmax (default: the whitelist the weights were trained with)"
+    )
+    params: str = "shipped"
+
+
 class ReplayPolicySpec(_PolicyBase):
     """A recorded decision log played back (``llmforage run --decisions FILE`` wrote it): the recorded run
     again, decision for decision, with the same CPFA parameters as the recorded run."""
@@ -189,7 +205,7 @@ class RegisteredPolicySpec(_PolicyBase):
         return kind
 
 
-BUILT_IN_KINDS = ("cpfa", "cpfa-per-config", "rules", "llm", "replay")
+BUILT_IN_KINDS = ("cpfa", "cpfa-per-config", "rules", "llm", "replay", "learned")
 
 
 def _policy_tag(value: Any) -> str:
@@ -203,6 +219,7 @@ PolicySpec = Annotated[
     | Annotated[RulesPolicySpec, Tag("rules")]
     | Annotated[LLMPolicySpec, Tag("llm")]
     | Annotated[ReplayPolicySpec, Tag("replay")]
+    | Annotated[LearnedPolicySpec, Tag("learned")]
     | Annotated[RegisteredPolicySpec, Tag("registered")],
     Discriminator(_policy_tag),
 ]

@@ -131,6 +131,8 @@ def plan_check(loaded: LoadedExperiment) -> None:
             check_base_url(spec.base_url, f"policy {spec.name!r}: base_url")
         if spec.kind == "replay":
             replay_log(loaded, spec)
+        if spec.kind == "learned":
+            learned_weights(loaded, spec)
     for cell in experiment_cells(loaded):
         for spec in loaded.spec.policies:
             policy_params(loaded, spec, cell)
@@ -151,12 +153,34 @@ def replay_log(loaded: LoadedExperiment, spec) -> Path:
     return path
 
 
+def weights_file(loaded: LoadedExperiment, spec) -> str:
+    """A learned policy's ``weights`` as its tasks get it: ``"shipped"`` or an absolute path."""
+    return spec.weights if spec.weights == "shipped" else str(loaded.resolve(spec.weights).resolve())
+
+
+def learned_weights(loaded: LoadedExperiment, spec) -> str:
+    """The weights file a learned policy loads (``"shipped"``, or a path relative to the experiment file),
+    checked to load and to fit this observation layout (a ConfigError naming the policy)."""
+    from llmforage.policies.learned import WeightsError, load_weights
+
+    weights = weights_file(loaded, spec)
+    try:
+        load_weights(weights)
+    except WeightsError as exc:
+        raise ConfigError(f"policy {spec.name!r}: {exc}") from None
+    return weights
+
+
 def task_spec(loaded: LoadedExperiment, spec, preflight: dict[str, dict] | None) -> dict:
     """A policy's spec as its tasks get it: plain data, its files' paths absolute, an openai-compatible
     backend with the structured-output mode the preflight negotiated."""
     policy_spec = spec.model_dump(mode="json")
     if spec.kind == "replay":
         policy_spec["log"] = str(loaded.resolve(spec.log).resolve())
+    if spec.kind == "learned":
+        policy_spec["weights"] = weights_file(loaded, spec)
+        if policy_spec.get("whitelist") is None:
+            policy_spec.pop("whitelist", None)
     negotiated = (preflight or {}).get(spec.name, {}).get("response_format")
     if spec.kind == "llm" and spec.backend == "openai-compatible" and negotiated:
         policy_spec["response_format"] = negotiated

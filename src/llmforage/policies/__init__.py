@@ -1,8 +1,8 @@
 """Who decides at decision points: one registry of policies (docs/design.md, "Registries").
 
 A policy is any object with ``decide(batch: DecisionBatch) -> Actions`` and a ``name``; ``uses_starvation``
-says whether the engine should fire SEARCH_STARVATION_DECISION (and turn p_r off) for it.  Heavy policies
-(the LLM one) are imported lazily by module path so ``import llmforage.policies`` stays light.
+says whether the engine should fire SEARCH_STARVATION_DECISION (and turn p_r off) for it.  Policies are
+imported lazily by module path (the LLM one is heavy) so ``import llmforage.policies`` stays light.
 
 Every command builds its policy from a spec here -- a kind and its settings, a plain mapping such as an
 experiment file's ``[[policies]]`` table -- with :func:`build`: ``run``, ``sweep``, ``demo`` and the GA's
@@ -34,6 +34,7 @@ POLICIES: dict[str, str | type] = {
     "llm": "llmforage.policies.llm:LLMPolicy",
     "rules": "llmforage.policies.rules:RulesPolicy",
     "replay": "llmforage.policies.replay:ReplayPolicy",
+    "learned": "llmforage.policies.learned:LearnedPolicy",
 }
 #: Kinds whose spec is not their class's keyword arguments: the function that builds one from its settings
 #: (and the context the caller gives, such as a worker's thread count).  Any other kind is built as
@@ -41,6 +42,7 @@ POLICIES: dict[str, str | type] = {
 FROM_SPEC: dict[str, str | Callable[..., Policy]] = {
     "llm": "llmforage.policies.llm:from_spec",
     "replay": "llmforage.policies.replay:from_spec",
+    "learned": "llmforage.policies.learned:from_spec",
 }
 #: Spec kinds that are another kind's policy (an experiment's CPFA with per-cell parameters is the CPFA).
 ALIASES = {"cpfa-per-config": "cpfa"}
