@@ -57,6 +57,7 @@ POLICY_FACTORIES = {
     "rules": lambda: lambda: make_policy("rules"),
     "llm": lambda: scripted_llm,
     "replay": recorded_replay,
+    "learned": lambda: lambda: make_policy("learned"),  # the shipped weights
 }
 
 

@@ -4,6 +4,7 @@ every bad weights file refused with one line naming the problem -- from the libr
 from __future__ import annotations
 
 import json
+import sys
 import zipfile
 
 import numpy as np
@@ -29,6 +30,7 @@ from llmforage.policies.learned import (
     load_weights,
 )
 from llmforage.testing import check_config, check_policy
+from needs import need_module
 
 runner = CliRunner()
 POST, ARRIVAL, STARVE = (
@@ -310,3 +312,29 @@ def test_run_with_the_shipped_weights(tmp_path):
     assert out["policy"] == "learned" and len(out["trials"]) == 2
     again = invoke("run", "--policy", "learned", "--weights", "shipped", *SHORT, "--json")
     assert json.loads(again.stdout)["trials"] == out["trials"]
+
+
+# -- learn: the rl extra and its options ----------------------------------------------------------------
+@pytest.mark.parametrize("module", ["stable_baselines3", "sb3_contrib", "torch", "gymnasium"])
+def test_learn_without_the_rl_extra_names_the_extra(module, monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, module, None)  # an import of it fails as if it were not installed
+    out = tmp_path / "out"
+    res = invoke("learn", "--out", str(out), "--timesteps", "10")
+    assert_refused(res, "needs the rl extra: pip install 'llmforage[rl]'", out)
+    assert f"{module} is not installed" in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "needle"),
+    [
+        ("--envs", "0", "--envs = 0; allowed [1, 4096]"),
+        ("--timesteps", "0", "--timesteps = 0; allowed [1, 1000000000]"),
+        ("--duration", "-5", "--duration = -5; allowed (0, 100000] s"),
+        ("--whitelist", "all", "--whitelist = 'all'; allowed: feasible, paper"),
+    ],
+)
+def test_learn_refuses_bad_options_and_writes_nothing(option, value, needle, tmp_path):
+    need_module("sb3_contrib", "the rl extra")  # without it, that is the message (the test above)
+    out = tmp_path / "out"
+    res = invoke("learn", "--out", str(out), option, value)
+    assert_refused(res, needle, out)

@@ -50,9 +50,14 @@ from llmforage.policies.learned import LearnedPolicy, LearnedWeights
 
 #: The extra training needs, and the modules that make it.
 RL_EXTRA = "pip install 'llmforage[rl]'"
-RL_MODULES = ("gymnasium", "stable_baselines3", "sb3_contrib", "torch")
+RL_MODULES = ("gymnasium", "torch", "stable_baselines3", "sb3_contrib")
 #: First trial seed of the training episodes (seed 0); evaluation uses seeds 0, 1, ...
 TRAIN_SEED_BASE = 1_000_000_000
+#: The settings that are MaskablePPO's own keyword arguments.
+PPO_KEYS = (
+    "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "ent_coef",
+    "vf_coef", "max_grad_norm",
+)  # fmt: skip
 CURVE_FIELDS = ("rollout", "timesteps", "wall_s", "trials", "mean_deposited", "mean_decisions")
 
 
@@ -67,7 +72,7 @@ def require_rl() -> None:
             importlib.import_module(module)
         except ImportError as exc:
             raise MissingExtraError(
-                f"training needs the rl extra: {RL_EXTRA} ({module} is not installed: {exc})"
+                f"training needs the rl extra: {RL_EXTRA} ({exc.name or module} is not installed)"
             ) from None
 
 
@@ -285,16 +290,7 @@ def train(
     model = MaskablePPO(
         "MlpPolicy",
         normaliser,
-        learning_rate=settings.learning_rate,
-        n_steps=settings.n_steps,
-        batch_size=settings.batch_size,
-        n_epochs=settings.n_epochs,
-        gamma=settings.gamma,
-        gae_lambda=settings.gae_lambda,
-        clip_range=settings.clip_range,
-        ent_coef=settings.ent_coef,
-        vf_coef=settings.vf_coef,
-        max_grad_norm=settings.max_grad_norm,
+        **settings.model_dump(include=set(PPO_KEYS)),
         policy_kwargs={
             "net_arch": {"pi": list(settings.hidden), "vf": list(settings.hidden)},
             "activation_fn": activation,
