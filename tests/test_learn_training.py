@@ -6,6 +6,12 @@ end."""
 from __future__ import annotations
 
 import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +22,7 @@ from llmforage.decisions.features import LAYOUT_ID, N_ACTIONS, N_FEATURES
 from llmforage.experiments.runner import run_trials
 from llmforage.policies.learned import LearnedPolicy, load_weights
 from llmforage.testing import check_config
-from needs import need_module
+from needs import interruptible, need_module
 
 need_module("sb3_contrib", "the rl extra (pip install 'llmforage[rl]')")
 need_module("llmforage.envs.vector", "the decision environment")
@@ -28,6 +34,7 @@ from llmforage.tuning.rl import LearnSettings, train, training_config  # noqa: E
 from llmforage.tuning.sb3_vec import DecisionSB3VecEnv  # noqa: E402
 
 runner = CliRunner()
+SRC = Path(__file__).resolve().parents[1] / "src"
 #: a tiny run: 4 envs x 32 decisions per rollout, 2 rollouts, 300 s trials
 TINY = LearnSettings(
     timesteps=256, envs=4, n_steps=32, batch_size=64, n_epochs=2, duration=300.0, eval_trials=2,
@@ -145,3 +152,35 @@ def test_learn_command_end_to_end(tmp_path):
     assert (out / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "held-out seeds 0..0" in res.stdout
     assert load_weights(out / "weights.npz").provenance["settings"]["envs"] == 2
+
+
+@pytest.mark.slow
+def test_a_stopped_learn_keeps_its_checkpoint_and_the_weights_so_far(tmp_path):
+    """``learn`` stopped (SIGINT) after its first checkpoint: it says so (exit 130) and writes the network
+    as it was, marked incomplete, beside the checkpoint."""
+    out = tmp_path / "run"
+    command = [sys.executable, "-c", "from llmforage.cli import main; main()"]
+    args = ["learn", "--out", str(out), "--timesteps", "100000000", "--envs", "2", "--n-steps", "16"]
+    args += ["--duration", "120", "--threads", "1"]
+    path = os.environ.get("PYTHONPATH", "")
+    env = {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{path}" if path else str(SRC)}
+    learn = subprocess.Popen(
+        [*command, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        preexec_fn=interruptible,
+    )  # fmt: skip
+    checkpoint = out / "checkpoint" / "weights.npz"
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and learn.poll() is None and not checkpoint.exists():
+            time.sleep(0.05)
+        assert learn.poll() is None, "learn ended before it could be stopped"
+        learn.send_signal(signal.SIGINT)
+        _stdout, stderr = learn.communicate(timeout=120)
+    finally:
+        if learn.poll() is None:
+            learn.kill()
+    assert learn.returncode == 130, stderr
+    assert "training stopped after" in stderr
+    net = load_weights(out / "weights.npz")
+    assert net.provenance["complete"] is False and net.provenance["timesteps"] >= 32
+    assert load_weights(checkpoint).provenance["complete"] is False
