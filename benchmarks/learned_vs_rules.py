@@ -7,8 +7,9 @@ training trials) and 1200 s (the paper's).  For each pair, the mean per-seed dif
 bootstrap interval (``experiments.analysis.bootstrap_difference``).  The seeds (0, 1, ... by default) are
 none of the training trials' (``tuning.rl.TRAIN_SEED_BASE`` and up).
 
-With each policy's decisions counted by event and action, so a difference can be traced to what the
-policies did differently.  Prints one JSON object.
+With each policy's decisions counted by event and action, and its mean deposits so far at 240, 480, ...
+simulated seconds, so a difference can be traced to what the policies did and when it pays off (a
+720 s trial is the first 720 s of the 1200 s trial of its seed).  Prints one JSON object.
 
     .venv/bin/python benchmarks/learned_vs_rules.py [--trials 30] [--first-seed 0] [--weights shipped]
 """
@@ -23,10 +24,14 @@ from collections import Counter
 import numpy as np
 
 from llmforage.config import SHIPPED_PARAMS, load_params, paper_training_cell
-from llmforage.engine.codes import Action, Event
+from llmforage.engine.codes import Action, Event, LogColumn, LogKind
+from llmforage.engine.sim import Simulation
 from llmforage.experiments.analysis import bootstrap_difference
-from llmforage.experiments.runner import run_trials
+from llmforage.experiments.runner import prepare_config
 from llmforage.policies import build
+
+#: Simulated times at which each policy's deposits so far are reported (mean over the trials).
+CHECKPOINTS_S = (240.0, 480.0, 720.0, 960.0, 1200.0)
 
 
 class Counted:
@@ -57,6 +62,19 @@ def shares(counts: Counter) -> dict[str, dict[str, float]]:
     return by_event
 
 
+def deposits_by_time(sim: Simulation, duration: float) -> dict[str, float]:
+    """Mean deposits so far at each of CHECKPOINTS_S up to ``duration`` (from the trials' event logs)."""
+    times = []
+    for b in range(sim.n_trials):
+        events = sim.ev[b, : min(int(sim.ev_n[b]), sim.ev.shape[1])]
+        times.append(events[events[:, LogColumn.KIND] == LogKind.DEPOSIT, LogColumn.TIME])
+    return {
+        f"{t:g}": float(np.mean([(deposits <= t).sum() for deposits in times]))
+        for t in CHECKPOINTS_S
+        if t <= duration
+    }
+
+
 def run_duration(duration: float, trials: int, first_seed: int, weights: str) -> dict:
     cfg = paper_training_cell(duration=duration)
     cfg = cfg.model_copy(update={"params": load_params(SHIPPED_PARAMS)})
@@ -70,14 +88,17 @@ def run_duration(duration: float, trials: int, first_seed: int, weights: str) ->
     for name, spec in specs.items():
         counted = Counted(build(spec))
         started = time.perf_counter()
-        result = run_trials(cfg, counted, trials, first_seed)
-        deposited[name] = {t.seed: float(t.deposited) for t in result.trials}
+        seeds = list(range(first_seed, first_seed + trials))
+        sim = Simulation([prepare_config(cfg, counted)] * trials, seeds, log_events=True)
+        results = sim.run(counted)
+        deposited[name] = {t.seed: float(t.deposited) for t in results}
         values = np.array(list(deposited[name].values()))
         policies[name] = {
             "mean": float(values.mean()),
             "sd": float(values.std(ddof=1)),
-            "infeasible_per_trial": float(np.mean([t.infeasible for t in result.trials])),
-            "pheromones_laid_per_trial": float(np.mean([t.pheromones_laid for t in result.trials])),
+            "deposited_by_time": deposits_by_time(sim, duration),
+            "infeasible_per_trial": float(np.mean([t.infeasible for t in results])),
+            "pheromones_laid_per_trial": float(np.mean([t.pheromones_laid for t in results])),
             "decisions": shares(counted.counts),
             "wall_s": round(time.perf_counter() - started, 2),
         }

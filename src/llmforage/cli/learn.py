@@ -39,26 +39,27 @@ def learn(
         int, typer.Option(help="held-out trials the exported policy and the rules policy run, 0 to 10000")
     ] = 20,
     threads: Annotated[int | None, typer.Option(help="torch threads (default: torch's)")] = None,
+    time_limit: Annotated[
+        float | None, typer.Option(help="wall seconds after which training ends at the next rollout's end")
+    ] = None,
 ) -> None:
     """Train the learned policy (PPO with action masks, one network for every robot) on the paper's
     training cell; write its weights, learning curve and checkpoints."""
-    guarded(
-        lambda: learn_and_report(
-            out_dir, timesteps, envs, seed, duration, n_steps, whitelist, eval_trials, threads
-        )
-    )
+    options = dict(locals())
+    guarded(lambda: learn_and_report(**options))
 
 
 def learn_and_report(
     out_dir: Path,
-    timesteps: int,
-    envs: int,
-    seed: int,
-    duration: float,
-    n_steps: int,
-    whitelist: str,
-    eval_trials: int,
-    threads: int | None,
+    timesteps: int = 1_000_000,
+    envs: int = 64,
+    seed: int = 0,
+    duration: float = 1200.0,
+    n_steps: int = 128,
+    whitelist: str = "feasible",
+    eval_trials: int = 20,
+    threads: int | None = None,
+    time_limit: float | None = None,
 ) -> None:
     from llmforage.tuning.rl import LearnSettings, require_rl, train, training_config
     from llmforage.viz.learning import plot_learning_curve
@@ -73,11 +74,13 @@ def learn_and_report(
     check_range("--eval-trials", eval_trials, 0, 10_000)
     if threads is not None:
         check_range("--threads", threads, 1, 256)
+    if time_limit is not None:
+        check_range("--time-limit", time_limit, 0.0, 1e7, low_open=True, unit=" s")
     check_folder(out_dir, files=LEARN_FILES)
     batch = min(2048, max(2, envs * n_steps))
     settings = LearnSettings(
         timesteps=timesteps, envs=envs, seed=seed, duration=duration, n_steps=n_steps, batch_size=batch,
-        whitelist=whitelist, eval_trials=eval_trials, torch_threads=threads,
+        whitelist=whitelist, eval_trials=eval_trials, torch_threads=threads, time_limit_s=time_limit,
     )  # fmt: skip
     cfg = training_config(duration)
     ensure_kernels(cfg)

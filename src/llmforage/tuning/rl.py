@@ -105,6 +105,9 @@ class LearnSettings(Frozen):
     checkpoint_every: int = Field(10, ge=1, le=10**6, description="rollouts between checkpoints")
     eval_trials: int = Field(20, ge=0, le=10_000, description="held-out trials the exported policy runs")
     torch_threads: int | None = Field(None, ge=1, le=256)
+    time_limit_s: float | None = Field(
+        None, gt=0.0, le=1e7, description="stop at the first rollout's end past this many wall seconds"
+    )
 
 
 @dataclass
@@ -216,7 +219,7 @@ def _callback(
 
     class Curve(BaseCallback):
         def _on_step(self) -> bool:
-            return stop.signal is None
+            return stop.signal is None and not self.timed_out
 
         def _on_rollout_end(self) -> None:
             done = adapter.finished[self.seen :]
@@ -242,9 +245,12 @@ def _callback(
                 )
             if progress is not None:
                 progress(int(self.num_timesteps), settings.timesteps)
+            limit = settings.time_limit_s
+            self.timed_out = limit is not None and time.perf_counter() - started > limit
 
     curve = Curve()
     curve.seen = 0
+    curve.timed_out = False
     with curve_path.open("w", newline="") as handle:
         csv.DictWriter(handle, CURVE_FIELDS).writeheader()
     return curve
@@ -310,6 +316,7 @@ def train(
             "algorithm": "sb3_contrib.MaskablePPO",
             "created": created,
             "complete": complete,
+            "stopped_by_time_limit": bool(callback.timed_out),
             "seed": settings.seed,
             "train_trial_seed_base": train_seed(settings.seed),
             "timesteps": int(model.num_timesteps),
@@ -326,7 +333,8 @@ def train(
         callback = _callback(adapter, normaliser, settings, out, rows, stop, started, progress, provenance)
         model.learn(total_timesteps=settings.timesteps, callback=callback, progress_bar=False)
     wall = time.perf_counter() - started
-    complete = stop.signal is None and model.num_timesteps >= settings.timesteps
+    timed_out = bool(callback.timed_out)
+    complete = stop.signal is None and (timed_out or model.num_timesteps >= settings.timesteps)
     weights = export_weights(model, normaliser, settings, provenance(complete))
     evaluation: dict[str, Any] = {}
     if settings.eval_trials and complete:
