@@ -28,8 +28,8 @@ need_module("sb3_contrib", "the rl extra (pip install 'llmforage[rl]')")
 need_module("llmforage.envs.vector", "the decision environment")
 
 import torch  # noqa: E402
-from llmforage.envs.vector import DecisionVectorEnv  # noqa: E402
 
+from llmforage.envs.vector import DecisionVectorEnv  # noqa: E402
 from llmforage.tuning.rl import LearnSettings, train, training_config  # noqa: E402
 from llmforage.tuning.sb3_vec import DecisionSB3VecEnv  # noqa: E402
 
@@ -91,6 +91,9 @@ def test_training_writes_weights_curve_and_checkpoint(trained):
     assert net.layout_id == LAYOUT_ID and [w.shape for w, _ in net.hidden] == [(16, N_FEATURES), (16, 16)]
     provenance = net.provenance
     assert provenance["complete"] and provenance["timesteps"] == result.timesteps
+    assert provenance["timesteps_trained"] == int(rows[-1]["timesteps"])
+    assert provenance["learning_curve"]["rollouts"] == len(rows)
+    assert provenance["learning_curve"]["last"]["trials"] > 0
     assert provenance["seed"] == 0 and provenance["torch_version"] == torch.__version__
     assert provenance["training"]["trial"]["duration"] == 300.0
     assert provenance["evaluation"]["trials"] == 2
@@ -184,3 +187,12 @@ def test_a_stopped_learn_keeps_its_checkpoint_and_the_weights_so_far(tmp_path):
     net = load_weights(out / "weights.npz")
     assert net.provenance["complete"] is False and net.provenance["timesteps"] >= 32
     assert load_weights(checkpoint).provenance["complete"] is False
+
+
+def test_training_is_deterministic_per_seed(trained, tmp_path):
+    result, _out = trained
+    again = train(TINY, tmp_path / "again")
+    other = train(TINY.model_copy(update={"seed": 1}), tmp_path / "other")
+    first, second, third = (load_weights(r.weights).arrays() for r in (result, again, other))
+    assert all(np.array_equal(first[k], second[k]) for k in first)
+    assert not all(np.array_equal(first[k], third[k]) for k in first)

@@ -82,8 +82,10 @@ def sweep_rows(tmp_path, text: str) -> list[dict]:
 
 
 def test_every_built_in_kind_builds_from_its_spec():
-    assert policies.kinds() == ["cpfa", "llm", "replay", "rules"]
+    assert policies.kinds() == ["cpfa", "learned", "llm", "replay", "rules"]
     assert isinstance(policies.build({"kind": "cpfa"}), CPFAPolicy)
+    learned = {"kind": "learned", "name": "L", "params": "shipped", "weights": "shipped"}
+    assert policies.build(learned).name == "learned"
     assert isinstance(policies.build({"kind": "cpfa-per-config", "params_dir": "x"}), CPFAPolicy)
     assert policies.build({"kind": "rules", "name": "R", "params": "shipped"}).name == "rules"
     with pytest.raises(ValueError, match="policy = 'oracle'; allowed"):

@@ -256,6 +256,12 @@ def _callback(
     return curve
 
 
+def curve_ends(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The learning curve's first and last rollouts in which training trials finished."""
+    filled = [r for r in rows if r["trials"]]
+    return {"rollouts": len(rows), "first": filled[0] if filled else {}, "last": filled[-1] if filled else {}}
+
+
 def summary(values: Sequence[float]) -> dict[str, float]:
     arr = np.asarray(values, dtype=np.float64)
     return {"mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if len(arr) > 1 else 0.0}
@@ -320,12 +326,13 @@ def train(
             "seed": settings.seed,
             "train_trial_seed_base": train_seed(settings.seed),
             "timesteps": int(model.num_timesteps),
+            "timesteps_trained": int(rows[-1]["timesteps"]) if rows else 0,
             "timesteps_asked": settings.timesteps,
             "trials_trained": len(adapter.finished),
             "wall_time_s": round(time.perf_counter() - started, 1),
             "settings": json.loads(settings.model_dump_json()),
             "training": json.loads(cfg.model_dump_json()),
-            "learning_curve": {"first": rows[0] if rows else None, "last": rows[-1] if rows else None},
+            "learning_curve": curve_ends(rows),
             "evaluation": evaluation or {},
         }
 
