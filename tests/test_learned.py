@@ -18,6 +18,7 @@ from llmforage.config.experiment import parse_experiment
 from llmforage.decisions.features import INDEX, LAYOUT_ID, N_ACTIONS, N_FEATURES, feature_matrix
 from llmforage.decisions.synthetic import synthetic_batch
 from llmforage.engine.codes import Action, Event
+from llmforage.engine.trajectory import Trajectory
 from llmforage.experiments.runner import run_trials
 from llmforage.experiments.sweep import plan_check
 from llmforage.policies import build, make_policy
@@ -338,3 +339,17 @@ def test_learn_refuses_bad_options_and_writes_nothing(option, value, needle, tmp
     out = tmp_path / "out"
     res = invoke("learn", "--out", str(out), option, value)
     assert_refused(res, needle, out)
+
+
+def test_a_learned_run_records_a_trajectory_the_viewer_shows(tmp_path):
+    record, page = tmp_path / "learned.npz", tmp_path / "learned.html"
+    res = invoke("run", "--policy", "learned", *SHORT, "--record", str(record))
+    assert res.exit_code == 0, res.output
+    shown = invoke("view", str(record), "--out", str(page))
+    assert shown.exit_code == 0, shown.output
+    assert page.stat().st_size > 10_000
+    traj = Trajectory.load(record)
+    deposits = [len(traj.events_of(trial, "deposit")) for trial in range(traj.n_trials)]
+    ran = json.loads(invoke("run", "--policy", "learned", *SHORT, "--json").stdout)
+    assert deposits == [trial["deposited"] for trial in ran["trials"]] and sum(deposits) > 0
+    assert all(json.loads(c)["decisions"]["starvation"] for c in traj.configs)  # its three decision points
