@@ -159,3 +159,22 @@ def test_good_citations_pass(tmp_path, monkeypatch):
     )
     assert problems(path) == []
     assert citations(path.read_text())[0] == ("cpfa", ["State machine", "Pickup", "Next trip"])
+
+
+def test_every_shipped_data_file_is_in_the_repository():
+    """A data file that .gitignore hides exists in the checkout that made it and nowhere else (a clone, a
+    wheel built from one): every file under src/llmforage/data is tracked."""
+    import subprocess
+
+    if not (ROOT / ".git").exists():
+        pytest.fail("not a git checkout: this test reads `git ls-files`")
+    data = ROOT / "src" / "llmforage" / "data"
+    listed = subprocess.run(
+        ["git", "ls-files", "--", "src/llmforage/data"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    on_disk = {
+        p.relative_to(ROOT).as_posix()
+        for p in data.rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    }
+    assert sorted(on_disk - set(listed)) == []
