@@ -358,3 +358,25 @@ def test_demo_reports_the_kernels_time_apart_from_each_policys(tmp_path):
         label = {"cpfa": "GA-CPFA", "rules": "rules"}[name]
         assert f"{label} │ {numbers['deposited'][0]} │" in printed
     assert {"boxplot", "layout", "animation", "viewer"} <= set(report["files"])
+
+
+def test_the_kernels_of_a_big_batch_are_checked_apart_from_one_trials(tmp_path, monkeypatch):
+    """A batch big enough to run its trials in parallel calls a kernel that one trial never compiles: a
+    cache holding only one trial's kernels is not ready for it (the command says it compiles)."""
+    import numba
+
+    from llmforage.config import paper_training_cell
+    from llmforage.experiments import warmup
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "fresh"))
+    cfg = paper_training_cell()
+    folder = warmup.kernel_cache_folder()
+    folder.mkdir(parents=True)
+    (folder / "driver.advance_serial-131.py311.nbi").write_bytes(b"")
+    assert warmup.kernels_cached() and warmup.kernels_cached(cfg, 1)
+    assert warmup.entry_kernel(cfg, 1) == "driver.advance_serial"
+    if numba.get_num_threads() > 1:
+        assert warmup.entry_kernel(cfg, 64) == "driver.advance_parallel"
+        assert not warmup.kernels_cached(cfg, 64)
+    (folder / "driver.advance_parallel-166.py311.nbi").write_bytes(b"")
+    assert warmup.kernels_cached(cfg, 64)

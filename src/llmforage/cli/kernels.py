@@ -7,11 +7,11 @@ from llmforage.cli.progress import track
 from llmforage.config import SimConfig
 
 
-def ensure_kernels(cfg: SimConfig, *, always: bool = False) -> float | None:
-    """Before a command's engine work: where this install has not compiled its kernels yet, say so, compile
-    them on a short trial of ``cfg`` (a pulsing bar meanwhile) and say how long it took; the seconds, or
-    None when they were cached.  ``always``: warm them even when cached (the demo, whose clock starts
-    after), saying how long the loading took."""
+def ensure_kernels(cfg: SimConfig, *, trials: int = 1, always: bool = False) -> float | None:
+    """Before a command's engine work: where this install has not compiled the kernels of a batch of
+    ``trials`` trials of ``cfg`` yet, say so, compile them on short trials (a pulsing bar meanwhile) and say
+    how long it took; the seconds, or None when they were cached.  ``always``: warm them even when cached
+    (the demo, whose clock starts after), saying how long the loading took."""
     from llmforage.experiments.warmup import (
         COMPILE_MINUTES,
         kernel_cache_folder,
@@ -19,7 +19,7 @@ def ensure_kernels(cfg: SimConfig, *, always: bool = False) -> float | None:
         warm_kernels,
     )
 
-    cached = kernels_cached()
+    cached = kernels_cached(cfg, trials)
     if cached and not always:
         return None
     if not cached:
@@ -30,6 +30,6 @@ def ensure_kernels(cfg: SimConfig, *, always: bool = False) -> float | None:
             highlight=False,
         )
     with track("compiling the engine's kernels" if not cached else "loading the engine's kernels", None):
-        seconds = warm_kernels(cfg)
+        seconds = warm_kernels(cfg, trials)
     err.print(f"engine kernels {'compiled' if not cached else 'loaded from the cache'} in {seconds:.1f} s")
     return seconds

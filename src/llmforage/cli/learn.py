@@ -83,7 +83,9 @@ def learn_and_report(
         whitelist=whitelist, eval_trials=eval_trials, torch_threads=threads, time_limit_s=time_limit,
     )  # fmt: skip
     cfg = training_config(duration)
-    ensure_kernels(cfg)
+    from llmforage.envs.core import ENVS_PER_SPARE
+
+    ensure_kernels(cfg, trials=envs + max(1, envs // ENVS_PER_SPARE))  # the vector env's batch, spares too
     err.print(
         f"training on {escape(cfg.label())}, {duration:g} s trials, {envs} at a time …", highlight=False
     )

@@ -187,7 +187,7 @@ def run_policy(cfg: SimConfig, pol, request: RunRequest, seed: int):
         told = preflight_line(pol.preflight())
         if told and not request.as_json:
             say(told, err)
-    ensure_kernels(cfg)
+    ensure_kernels(cfg, trials=request.trials)
     log = open_decision_log(request.decisions, pol)
     title = f"{pol.name} × {request.trials} trials"
     try:

@@ -68,7 +68,9 @@ def run_experiment(
     from llmforage.experiments.sweep import run_sweep
 
     loaded, cells, path = planned_store(experiment, store, executor, workers)
-    ensure_kernels(cells[0].config)  # once here, not in every worker at the same time
+    ensure_kernels(
+        cells[0].config, trials=loaded.spec.experiment.trials
+    )  # once here, not in every worker at the same time
     runner = make_executor(executor, workers, ray_address)
     try:
         with track("sweep", None, enabled=not as_json, unit="trials") as update:

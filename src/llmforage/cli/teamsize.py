@@ -94,7 +94,7 @@ def team_size_and_report(
     base = merge(footbot_example(), trial={"tick": tick, "start": start})  # a bad tick: exit 2
     configs = team_size_configs(team, base, duration)  # every team fits the arena, before anything runs
     check_ticks(configs[0])
-    ensure_kernels(configs[0])
+    ensure_kernels(configs[0], trials=trials)
     base_seed = draw_seed() if seed is None else seed
     with track(f"team sizes {sizes} × {trials} trials", enabled=not as_json) as update:
         curve = team_size_curve(

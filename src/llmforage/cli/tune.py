@@ -152,7 +152,9 @@ def tune_every_cell(request: TuneRequest, settings) -> None:
     from llmforage.viz.fitness import plot_fitness
 
     cells = paper_cells()
-    ensure_kernels(cells[0])  # once here, not in every worker at the same time
+    ensure_kernels(
+        cells[0], trials=settings.population * settings.trials
+    )  # once here, not in every worker at the same time
     err.print(f"tuning {len(cells)} configurations with {request.workers} workers …")
     with process_pool(request.workers) as pool:
         files = tune_many(
@@ -190,7 +192,7 @@ def tune_one(request: TuneRequest, settings) -> None:
 
     training = training_config(request, settings.duration)
     evaluator = make_evaluator(training)
-    ensure_kernels(training)
+    ensure_kernels(training, trials=settings.population * settings.trials)  # a generation is one batch
     with track("GA generations", settings.generations) as update:
 
         def show_generation(stats: Any) -> None:

@@ -30,20 +30,38 @@ def kernel_cache_folder() -> Path:
     return folder / _CacheLocator.get_suitable_cache_subpath(str(ENGINE_DIR / "jit.py"))
 
 
-def kernels_cached() -> bool:
+def entry_kernel(cfg: SimConfig, trials: int = 1) -> str:
+    """The kernel that drives a batch of ``trials`` trials of ``cfg`` (engine.sim.kernel_choice: trials in
+    parallel, or one after another); each is compiled on its first call, with everything it calls."""
+    import numba
+
+    from llmforage.engine.sim import kernel_choice
+
+    choice = kernel_choice(int(trials), cfg.trial.robots, numba.get_num_threads(), cfg.controller)
+    return "driver.advance_parallel" if choice == "trials" else "driver.advance_serial"
+
+
+def kernels_cached(cfg: SimConfig | None = None, trials: int = 1) -> bool:
     """Whether numba's cache holds compiled kernels of this engine source (False: the next engine run
-    compiles them, for minutes)."""
+    compiles them, for minutes); given ``cfg``, the kernels a batch of ``trials`` of it runs (a batch
+    big enough for trials in parallel runs a kernel that one trial never compiles)."""
     folder = kernel_cache_folder()
-    return folder.is_dir() and any(folder.glob("*.nbi"))
+    if not folder.is_dir():
+        return False
+    pattern = "*.nbi" if cfg is None else f"{entry_kernel(cfg, trials)}-*.nbi"
+    return any(folder.glob(pattern))
 
 
-def warm_kernels(cfg: SimConfig) -> float:
-    """Run one trial of ``cfg`` for a few simulated seconds, compiling (or loading) every kernel it uses;
-    the seconds it took."""
+def warm_kernels(cfg: SimConfig, trials: int = 1) -> float:
+    """Run ``trials`` trials of ``cfg`` for a few simulated seconds, compiling (or loading) every kernel a
+    batch of that size uses; the seconds it took."""
     from llmforage import policies
     from llmforage.engine.sim import Simulation
 
     started = time.perf_counter()
     short = cfg.trial.model_copy(update={"duration": max(WARM_DURATION_S, 2 * cfg.trial.tick), "seed": None})
-    Simulation(cfg.model_copy(update={"trial": short}), [0]).run(policies.build({"kind": "cpfa"}))
+    trials = max(int(trials), 1)
+    Simulation([cfg.model_copy(update={"trial": short})] * trials, list(range(trials))).run(
+        policies.build({"kind": "cpfa"})
+    )
     return time.perf_counter() - started
