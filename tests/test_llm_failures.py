@@ -89,7 +89,8 @@ def test_the_fault_bar_every_decision_resolves_with_fallbacks_counted_by_reason(
             backend = OpenAIResponsesBackend(base_url=server.base_url, api_key="k")
         else:
             backend = OpenAICompatibleBackend("m", base_url=server.base_url)
-        with LLMPolicy(backend, timeout=1.0, max_failure_rate=1.0) as policy:
+        # 2 s: a good answer on a loaded machine (all cores busy) still beats it; a slow one (3 s) does not
+        with LLMPolicy(backend, timeout=2.0, max_failure_rate=1.0) as policy:
             result = run_trials(CELL, policy, 2, base_seed=11)
             records = policy.records
         served = len(server.requests)
