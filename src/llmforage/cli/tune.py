@@ -152,7 +152,7 @@ def tune_every_cell(request: TuneRequest, settings) -> None:
     from llmforage.viz.fitness import plot_fitness
 
     cells = paper_cells()
-    ensure_kernels(cells[0])  # once here, not in every worker at the same time
+    ensure_kernels(cells[0][1])  # once here, not in every worker at the same time
     err.print(f"tuning {len(cells)} configurations with {request.workers} workers …")
     with process_pool(request.workers) as pool:
         files = tune_many(
