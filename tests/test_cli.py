@@ -97,6 +97,7 @@ def test_resources_default_to_the_papers_count(arena, expected):
         (["--tick", "0.3"], "trial.tick"),
         (["--duration", "-1"], "trial.duration"),
         (["--policy", "oracle"], "--policy"),
+        (["--params", "paper-protocol-7"], "paper-protocol-4"),
         (["--policy", "llm", "--latency", "sometimes"], "--latency"),
         (["--robot", "roomba"], "robot"),
         (["--controller", "teleport"], "controller"),
@@ -138,6 +139,21 @@ def test_config_file_and_params_file(tmp_path):
     res = invoke("run", "--params", str(bad))
     assert res.exit_code == 2
     assert "params.p_s" in res.stderr and "[0, 1]" in res.stderr
+
+
+@pytest.mark.parametrize("name", ["paper-protocol-3", "cpfa-example", "shipped"])
+def test_params_by_name(name):
+    from llmforage.config import CPFAParams, load_params
+    from llmforage.config.named_params import SHIPPED_PARAMS, protocol_params_path
+
+    expected = {
+        "paper-protocol-3": load_params(protocol_params_path(3)),
+        "cpfa-example": CPFAParams(),
+        "shipped": load_params(SHIPPED_PARAMS),
+    }[name]
+    res = invoke("run", "--params", name, "--trials", "1", "--duration", "5", "--json", "--seed", "0")
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["config"]["params"] == expected.model_dump()
 
 
 def test_record_writes_a_trajectory_that_loads(tmp_path):

@@ -23,6 +23,7 @@ from llmforage.config import (
     paper_resources,
 )
 from llmforage.config.loading import read_sim_config
+from llmforage.config.named_params import PARAMS_NAMED, resolve_params
 
 DEFAULT_PARAMS = SHIPPED_PARAMS
 
@@ -43,7 +44,14 @@ ControllerOpt = Annotated[
     str | None,
     typer.Option("--controller", help="reference (CPFA-ARGoS mechanics, default) or continuous (idealised)"),
 ]
-ParamsOpt = Annotated[Path | None, typer.Option("--params", help="CPFA parameters TOML (llmforage tune)")]
+ParamsOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--params",
+        help=f"CPFA parameters: a named set ({', '.join(PARAMS_NAMED)}; shipped is the warm-started GA, "
+        "paper-protocol-N the paper's cold GA with seed N) or a parameters TOML (llmforage tune)",
+    ),
+]
 PresetOpt = Annotated[
     str | None,
     typer.Option(
@@ -66,7 +74,7 @@ class ConfigOptions:
     distribution: str | None = None
     duration: float | None = None
     tick: float | None = None
-    params: Path | None = None
+    params: str | None = None
     controller: str | None = None
     preset: str | None = None
     #: a turtlebot3 configuration without parameters of its own runs the shipped GA-tuned set
@@ -124,7 +132,7 @@ def build_config(options: ConfigOptions) -> SimConfig:
     base, explicit_count, explicit_params = base_config(options)
     cfg = merge(base, **overrides(options, base, explicit_count))
     if options.params is not None:
-        return cfg.model_copy(update={"params": load_params(options.params)})
+        return cfg.model_copy(update={"params": resolve_params(options.params)})
     if (
         options.default_params
         and not explicit_params

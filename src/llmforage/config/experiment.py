@@ -14,7 +14,13 @@ docs/llm-foraging.md, "Experiment protocol").
     [[policies]]
     name = "GA-CPFA"
     kind = "cpfa"
-    params = "shipped"     # the shipped GA-CPFA set; "cpfa-example"; or a parameters TOML path
+    params = "shipped"     # a named set (shipped: the warm-started GA; paper-protocol-0 .. -4: the paper's
+                           # cold GA, seed 0 .. 4; cpfa-example) or a parameters TOML path
+
+    [[policies]]
+    name = "GA per config"
+    kind = "cpfa-per-config"
+    params_dir = "shipped" # each cell's own GA (the package's files), or a folder of <label>.toml
 
     [[policies]]
     name = "LLM-Foraging"
@@ -41,15 +47,17 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Discriminator, Field, Tag, field_validator, model_validator
+from pydantic import AfterValidator, Discriminator, Field, Tag, field_validator, model_validator
 
 from llmforage.config.errors import ConfigError
 from llmforage.config.loading import validate
 from llmforage.config.models import DISTRIBUTIONS, Frozen, paper_resources
+from llmforage.config.named_params import PARAMS_NAMED, check_params_ref
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
 
 EXPERIMENT_PRESETS = ("paper", "quick")
-PARAMS_NAMED = ("shipped", "cpfa-example")
+#: A policy's CPFA parameters: a named set (``PARAMS_NAMED``) or a parameters TOML path.
+ParamsRef = Annotated[str, AfterValidator(check_params_ref)]
 
 
 class GridSpec(Frozen):
@@ -92,19 +100,23 @@ class CPFAPolicySpec(_PolicyBase):
     """The CPFA cascade with one parameter set for every cell."""
 
     kind: Literal["cpfa"]
-    params: str = Field("shipped", description="'shipped', 'cpfa-example' or a parameters TOML path")
+    params: ParamsRef = Field(
+        "shipped", description=f"a named set ({', '.join(PARAMS_NAMED)}) or a parameters TOML path"
+    )
 
 
 class PerConfigPolicySpec(_PolicyBase):
     """The CPFA cascade with each cell's own tuned parameters (``llmforage tune --per-config`` output)."""
 
     kind: Literal["cpfa-per-config"]
-    params_dir: str = Field(min_length=1, description="folder of per-cell parameter files")
+    params_dir: str = Field(
+        min_length=1, description="folder of per-cell parameter files; 'shipped': the package's own"
+    )
 
 
 class RulesPolicySpec(_PolicyBase):
     kind: Literal["rules"]
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
 
 
 class LLMPolicySpec(_PolicyBase):
@@ -117,7 +129,7 @@ class LLMPolicySpec(_PolicyBase):
     latency: str = Field("fixed:6.6", description="fixed:<s>, measured or none")
     timeout: float = Field(30.0, gt=0.0, le=3600.0, description="per-call budget, s")
     concurrency: int | None = Field(None, ge=1, le=4096)
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
     whitelist: Literal["paper", "feasible"] = Field(
         "paper", description="paper: the event's full action list; feasible: only what the robot can do"
     )
@@ -161,7 +173,7 @@ class ReplayPolicySpec(_PolicyBase):
 
     kind: Literal["replay"]
     log: str = Field(min_length=1, description="decision log (JSON lines), relative to the experiment file")
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
 
 
 #: Policy kinds registered beside the built-in ones (llmforage.policies.register_policy adds to it).
@@ -177,7 +189,7 @@ class RegisteredPolicySpec(_PolicyBase):
     """A policy registered with ``llmforage.policies.register_policy``; ``settings`` are its own."""
 
     kind: str
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
     settings: dict[str, Any] = Field(default_factory=dict, description="the registered policy's settings")
 
     @field_validator("kind")

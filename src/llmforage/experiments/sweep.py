@@ -30,7 +30,6 @@ from pathlib import Path
 
 from llmforage import __version__
 from llmforage.config import (
-    SHIPPED_PARAMS,
     ArenaConfig,
     ConfigError,
     CPFAParams,
@@ -40,6 +39,7 @@ from llmforage.config import (
     load_params,
 )
 from llmforage.config.experiment import LoadedExperiment
+from llmforage.config.named_params import resolve_params, resolve_params_dir
 from llmforage.engine.jit import kernel_source_hash
 from llmforage.experiments.executors import Executor
 from llmforage.experiments.runner import terminate_on_sigterm
@@ -92,18 +92,14 @@ def experiment_cells(loaded: LoadedExperiment) -> list[Cell]:
 def policy_params(loaded: LoadedExperiment, spec, cell: Cell) -> CPFAParams:
     """The CPFA parameters a policy runs a cell with (LLM-Foraging shares its baseline's)."""
     if spec.kind == "cpfa-per-config":
-        path = loaded.resolve(spec.params_dir) / f"{cell.label}.toml"
+        path = resolve_params_dir(spec.params_dir, loaded.folder) / f"{cell.label}.toml"
         if not path.is_file():
             raise ConfigError(
                 f"policy {spec.name!r}: no tuned parameters for cell {cell.label} ({path}); "
                 "make them with `llmforage tune --per-config`"
             )
         return load_params(path)
-    if spec.params == "shipped":
-        return load_params(SHIPPED_PARAMS)
-    if spec.params == "cpfa-example":
-        return CPFAParams()
-    return load_params(loaded.resolve(spec.params))
+    return resolve_params(spec.params, loaded.folder)
 
 
 def experiment_meta(loaded: LoadedExperiment) -> dict[str, str]:
