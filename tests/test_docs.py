@@ -119,7 +119,11 @@ def test_every_shipped_data_file_has_its_provenance():
     for path in data.rglob("*"):
         if path.is_file() and path.name != "README.txt" and "__pycache__" not in path.parts:
             name = path.relative_to(data).as_posix()
-            assert any(name in heading for heading in documented), f"docs/data.md has no section on {name}"
+            # a folder of many files (ga_cpfa_per_config/) has one section, headed by the folder's name
+            folders = {f"{p.as_posix()}/" for p in path.relative_to(data).parents if p.as_posix() != "."}
+            assert any(name in heading or folders & set(heading.split()) for heading in documented), (
+                f"docs/data.md has no section on {name}"
+            )
 
 
 @pytest.mark.parametrize(

@@ -230,6 +230,12 @@ def print_report(result: dict[str, Any], console: Console = out) -> None:
                 f"{t['mean_gain']:+.1f}",
                 console,
             )
+    for t in result.get("transfer_totals") or []:
+        if t["scope"] == "all" and t["mean_ratio"] is not None:
+            say(
+                f"{t['policy']}: {t['mean_ratio']:.2f} of {t['oracle']}'s deposits (mean per-cell ratio)",
+                console,
+            )
     print_files(result["files"], console)
 
 

@@ -7,6 +7,9 @@ docs/llm-foraging.md, "Experiment protocol").
     duration = 1200.0
     base_seed = 0
     baseline = "GA-CPFA"   # improvements are reported relative to this policy (default: the first)
+    # oracle = "GA per config"       # the transfer table's reference (default: the cpfa-per-config policy)
+    # baselines = ["GA-CPFA", ...]   # the relative tables' baselines (default: every cpfa, cpfa-per-config
+    #                                # and rules policy)
 
     [grid]                 # a named preset, or robots x arenas x distributions
     preset = "paper"
@@ -36,7 +39,8 @@ the kind of a policy registered with ``llmforage.policies.register_policy``, its
 ``settings = { ... }`` table.
 
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
-the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
+the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.  The
+named sets are docs/data.md, "Which GA-CPFA is which".
 """
 
 from __future__ import annotations
@@ -220,6 +224,25 @@ PolicySpec = Annotated[
 ]
 
 
+#: Policy kinds that are baselines of the report's relative tables unless ``baselines`` names them.
+BASELINE_KINDS = ("cpfa", "cpfa-per-config", "rules")
+#: The kind whose policy is the transfer table's reference unless ``oracle`` names one.
+ORACLE_KIND = "cpfa-per-config"
+
+
+def policy_roles(
+    policies: list[tuple[str, str]], oracle: str | None = None, baselines: list[str] | None = None
+) -> tuple[str | None, list[str]]:
+    """From ``(name, kind)`` pairs in file order: the oracle (``oracle``, else the first policy of
+    :data:`ORACLE_KIND`, else None) and the baselines (``baselines``, else every policy of a
+    :data:`BASELINE_KINDS` kind, in file order)."""
+    if oracle is None:
+        oracle = next((name for name, kind in policies if kind == ORACLE_KIND), None)
+    if baselines is None:
+        baselines = [name for name, kind in policies if kind in BASELINE_KINDS]
+    return oracle, list(baselines)
+
+
 class ExperimentSpec(Frozen):
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     trials: int = Field(10, ge=1, le=100_000, description="trials per cell and policy")
@@ -229,6 +252,15 @@ class ExperimentSpec(Frozen):
     controller: Literal["reference", "continuous"] = "reference"
     tick: float = Field(0.1, gt=0.0, le=0.5)
     baseline: str | None = Field(None, description="policy the others are compared with (default: first)")
+    oracle: str | None = Field(
+        None, description="policy the transfer table divides by (default: the cpfa-per-config policy)"
+    )
+    baselines: list[str] | None = Field(
+        None,
+        description="policies the relative-improvement tables compare with (default: every policy of kind "
+        + ", ".join(BASELINE_KINDS)
+        + ")",
+    )
     batch: int | None = Field(None, ge=1, le=100_000, description="trials per task (default: all of a cell)")
 
 
@@ -244,10 +276,19 @@ class Experiment(Frozen):
         names = [p.name for p in self.policies]
         if len(set(names)) != len(names):
             raise ValueError(f"policy names must be unique, got {names}")
-        base = self.experiment.baseline
-        if base is not None and base not in names:
-            raise ValueError(f"experiment.baseline = {base!r} is not a policy name; allowed: {names}")
+        exp = self.experiment
+        named = [("baseline", exp.baseline), ("oracle", exp.oracle)]
+        named += [(f"baselines[{i}]", b) for i, b in enumerate(exp.baselines or [])]
+        for key, name in named:
+            if name is not None and name not in names:
+                raise ValueError(f"experiment.{key} = {name!r} is not a policy name; allowed: {names}")
         return self
+
+    @property
+    def roles(self) -> tuple[str | None, list[str]]:
+        """The transfer table's oracle and the relative tables' baselines (:func:`policy_roles`)."""
+        pairs = [(p.name, p.kind) for p in self.policies]
+        return policy_roles(pairs, self.experiment.oracle, self.experiment.baselines)
 
     @property
     def baseline(self) -> str:

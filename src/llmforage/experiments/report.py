@@ -4,7 +4,9 @@
 computes every number of the report: the per-cell summary against the baseline
 (``experiments.summary``), the tests, saturation and nest measures, the team-size check, the LLM
 operations and the mean deposit curves (``experiments.analysis``).  :func:`write_tables` writes its tables
-as CSV (``cells.csv``, ``totals.csv``, ``team_size.csv`` and, for LLM policies, ``llm.csv``).  Nothing
+as CSV (``cells.csv``, ``totals.csv``, ``team_size.csv``, for LLM policies ``llm.csv``, with a
+per-configuration oracle ``transfer.csv`` and ``transfer_totals.csv``, and ``relative.csv`` and
+``relative_totals.csv``: every policy against each baseline).  Nothing
 here draws; the figures and ``report.md`` are ``viz.report.write_report``'s.
 """
 
@@ -12,13 +14,23 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from llmforage.config.experiment import policy_roles
 from llmforage.experiments import analysis
 from llmforage.experiments.store import ResultsStore
-from llmforage.experiments.summary import order_policies, policy_totals, summary_table
+from llmforage.experiments.summary import (
+    order_policies,
+    policy_totals,
+    relative_tables,
+    relative_totals,
+    summary_table,
+    transfer_table,
+    transfer_totals,
+)
 
 
 @dataclass(frozen=True)
@@ -30,6 +42,13 @@ class SweepReport:
     ``cells``: the table's rows with ``analysis.cell_measures`` merged in (no gain for the baseline);
     ``team``: ``analysis.team_size_check``; ``llm``: ``analysis.llm_operations`` (empty without LLM
     policies); ``curves``: ``analysis.mean_curves``.
+
+    Baselines and transfer (docs/llm-foraging.md, "Baselines and transfer"): ``oracle`` (the
+    per-configuration GA, or None), ``baselines`` (the policies the relative tables compare with) and
+    ``compared`` (the policies that are neither: LLM-Foraging, a learned policy, ...), each in the order of
+    the experiment file the store holds (:func:`store_roles`); ``transfer``/``transfer_totals``:
+    ``summary.transfer_table``/``transfer_totals`` against the oracle (empty without one);
+    ``relative``/``relative_totals``: ``summary.relative_tables``/``relative_totals`` against each baseline.
     """
 
     meta: dict[str, Any]
@@ -44,6 +63,36 @@ class SweepReport:
     team: list[dict[str, Any]]
     llm: list[dict[str, Any]]
     curves: dict[tuple, dict[str, Any]]
+    oracle: str | None = None
+    baselines: list[str] = field(default_factory=list)
+    compared: list[str] = field(default_factory=list)
+    transfer: list[dict[str, Any]] = field(default_factory=list)
+    transfer_totals: list[dict[str, Any]] = field(default_factory=list)
+    relative: list[dict[str, Any]] = field(default_factory=list)
+    relative_totals: list[dict[str, Any]] = field(default_factory=list)
+
+
+def store_roles(
+    meta: dict[str, Any], policies: list[str], baseline: str
+) -> tuple[str | None, list[str], list[str]]:
+    """The oracle, the baselines and the policies other than those, in the order of the experiment file
+    the store holds (``config.experiment.policy_roles``: its ``oracle``/``baselines`` keys, else by policy
+    kind), kept to ``policies`` (those with trials; any the file lacks last).  A store without its file:
+    no oracle, ``baseline`` as the only baseline."""
+    try:
+        data = tomllib.loads(meta.get("experiment_toml") or "")
+    except tomllib.TOMLDecodeError:
+        data = {}
+    entries = [p for p in data.get("policies") or [] if isinstance(p, dict)]
+    exp = data.get("experiment") or {}
+    pairs = [(str(p.get("name")), str(p.get("kind"))) for p in entries]
+    oracle, baselines = policy_roles(pairs, exp.get("oracle"), exp.get("baselines"))
+    if not entries:
+        baselines = [baseline]
+    order = [*(name for name, _ in pairs if name in policies), *(p for p in policies if p not in dict(pairs))]
+    oracle = oracle if oracle in policies else None
+    baselines = [b for b in baselines if b in policies]
+    return oracle, baselines, [p for p in order if p not in baselines and p != oracle]
 
 
 def read_report(store_path: str | Path, baseline: str | None = None) -> SweepReport:
@@ -78,6 +127,9 @@ def read_report(store_path: str | Path, baseline: str | None = None) -> SweepRep
         if entry["policy"] == baseline:  # nothing to compare the baseline with
             row["gain"] = row["rel_improvement"] = None
         cells.append(row)
+    oracle, baselines, compared = store_roles(meta, policies, baseline)
+    transfer = transfer_table(tidy, oracle) if oracle is not None else []
+    relative = relative_tables(tidy, baselines)
     return SweepReport(
         meta=meta,
         baseline=baseline,
@@ -91,6 +143,13 @@ def read_report(store_path: str | Path, baseline: str | None = None) -> SweepRep
         team=analysis.team_size_check(rows),
         llm=analysis.llm_operations(metrics, decisions),
         curves=analysis.mean_curves(rows),
+        oracle=oracle,
+        baselines=baselines,
+        compared=compared,
+        transfer=transfer,
+        transfer_totals=transfer_totals(transfer),
+        relative=relative,
+        relative_totals=relative_totals(relative),
     )
 
 
@@ -126,6 +185,10 @@ def write_tables(report: SweepReport, out_dir: str | Path) -> dict[str, Path]:
     }
     if report.llm:
         files["llm"] = write_csv(out / "llm.csv", report.llm)
+    for name in ("transfer", "transfer_totals", "relative", "relative_totals"):
+        rows = getattr(report, name)
+        if rows:
+            files[name] = write_csv(out / f"{name}.csv", rows)
     return files
 
 

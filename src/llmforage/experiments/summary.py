@@ -116,10 +116,10 @@ def summary_table(rows: Iterable[Mapping[str, Any]], baseline: str | None = None
     """One dict per configuration and policy, in the paper's order (distribution, team size, arena).
 
     Keys: distribution, robots, arena, policy, n, mean, sd (sample, 0 for one trial), median, min, max,
-    baseline, gain (mean - baseline mean), rel_improvement (gain / baseline mean; None where the baseline
-    has no rows in the cell or deposited nothing), beats_baseline (None for the baseline itself), and wins:
-    how many of the other policies in the cell this one beats on the mean.  ``baseline`` defaults to a
-    GA-CPFA/cpfa policy when one is present (else no gains are computed).
+    baseline, baseline_mean, gain (mean - baseline mean), rel_improvement (gain / baseline mean; None where
+    the baseline has no rows in the cell or deposited nothing), beats_baseline (None for the baseline
+    itself), and wins: how many of the other policies in the cell this one beats on the mean.
+    ``baseline`` defaults to a GA-CPFA/cpfa policy when one is present (else no gains are computed).
     """
     rows = check_rows(rows)
     policies = policies_of(rows, None)
@@ -151,6 +151,7 @@ def summary_table(rows: Iterable[Mapping[str, Any]], baseline: str | None = None
                     "min": min(values),
                     "max": max(values),
                     "baseline": base,
+                    "baseline_mean": base_mean,
                     "gain": gain,
                     "rel_improvement": rel,
                     "beats_baseline": None if policy == base or base_mean is None else mean > base_mean,
@@ -188,8 +189,98 @@ def policy_totals(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def _scopes(rows: list[dict[str, Any]]) -> list[str]:
+    return ["all", *sorted({r["distribution"] for r in rows}, key=distribution_key)]
+
+
+def _in_scope(row: Mapping[str, Any], scope: str) -> bool:
+    return scope == "all" or row["distribution"] == scope
+
+
+def transfer_table(rows: Iterable[Mapping[str, Any]], oracle: str) -> list[dict[str, Any]]:
+    """How much training on one cell costs: per configuration and policy (the oracle itself left out), the
+    policy's mean deposits over the oracle's in that cell (docs/llm-foraging.md, "Baselines and transfer").
+
+    Keys: distribution, robots, arena, policy, oracle, mean, oracle_mean, ratio (mean / oracle_mean; None
+    where the oracle deposited nothing), cost (1 - ratio).  Cells without oracle trials are left out.
+    """
+    table = summary_table(rows, baseline=oracle)
+    out = []
+    for r in table:
+        if r["policy"] == oracle or r["gain"] is None:
+            continue
+        oracle_mean = r["baseline_mean"]
+        ratio = r["mean"] / oracle_mean if oracle_mean else None
+        out.append(
+            {
+                "distribution": r["distribution"],
+                "robots": r["robots"],
+                "arena": r["arena"],
+                "policy": r["policy"],
+                "oracle": oracle,
+                "mean": r["mean"],
+                "oracle_mean": oracle_mean,
+                "ratio": ratio,
+                "cost": None if ratio is None else 1.0 - ratio,
+            }
+        )
+    return out
+
+
+def transfer_totals(transfer: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per policy, over all cells (scope "all") and per distribution: cells, the mean of the per-cell ratios
+    (``mean_ratio``) and the pooled ratio (sum of the policy's cell means over the oracle's)."""
+    out: list[dict[str, Any]] = []
+    for policy in order_policies([r["policy"] for r in transfer]):
+        mine = [r for r in transfer if r["policy"] == policy]
+        for scope in _scopes(mine):
+            sel = [r for r in mine if _in_scope(r, scope)]
+            ratios = [r["ratio"] for r in sel if r["ratio"] is not None]
+            oracle_sum = sum(r["oracle_mean"] for r in sel)
+            out.append(
+                {
+                    "policy": policy,
+                    "oracle": sel[0]["oracle"],
+                    "scope": scope,
+                    "cells": len(sel),
+                    "mean_ratio": statistics.fmean(ratios) if ratios else None,
+                    "pooled_ratio": sum(r["mean"] for r in sel) / oracle_sum if oracle_sum else None,
+                }
+            )
+    return out
+
+
+RELATIVE_KEYS = (
+    "distribution", "robots", "arena", "policy", "baseline", "mean", "baseline_mean", "gain",
+    "rel_improvement", "beats_baseline",
+)  # fmt: skip
+
+
+def relative_tables(rows: Iterable[Mapping[str, Any]], baselines: list[str]) -> list[dict[str, Any]]:
+    """The paper's relative-improvement table against each of ``baselines`` in turn: per baseline,
+    configuration and other policy, :data:`RELATIVE_KEYS` (``summary_table`` against that baseline, with
+    the baseline's mean; cells without baseline trials left out)."""
+    rows = check_rows(rows)
+    out = []
+    for base in baselines:
+        for r in summary_table(rows, baseline=base):
+            if r["policy"] == base or r["gain"] is None:
+                continue
+            out.append({k: r[k] for k in RELATIVE_KEYS})
+    return out
+
+
+def relative_totals(relative: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``policy_totals`` of :func:`relative_tables`' rows, baseline by baseline (in their order)."""
+    out: list[dict[str, Any]] = []
+    for base in dict.fromkeys(r["baseline"] for r in relative):
+        out += policy_totals([r for r in relative if r["baseline"] == base])
+    return out
+
+
 __all__ = [
     "POLICY_FAMILIES",
+    "RELATIVE_KEYS",
     "ROW_KEYS",
     "check_rows",
     "distribution_key",
@@ -198,6 +289,10 @@ __all__ = [
     "policies_of",
     "policy_family",
     "policy_totals",
+    "relative_tables",
+    "relative_totals",
     "sort_key",
     "summary_table",
+    "transfer_table",
+    "transfer_totals",
 ]

@@ -12,8 +12,14 @@ The numbers come from ``experiments.report.read_report``; this module draws them
   items collected, times to 50 % and 90 % of the items and the area under the curve, and the nest
   measures (deposits per minute, the queue within 1 m, avoidance near the nest);
 - ``totals.csv``, ``team_size.csv`` and, for LLM policies, ``llm.csv``;
+- with a per-configuration GA in the store, ``transfer.csv`` and ``transfer_totals.csv``: each other
+  policy's mean deposits over the oracle's, per cell and averaged; ``relative.csv`` and
+  ``relative_totals.csv``: every policy's relative improvement against each baseline in turn
+  (docs/llm-foraging.md, "Baselines and transfer");
 - ``report.md``: the headline in the paper's form (cells won, mean per-cell relative improvement, mean
-  absolute gain, per distribution), the team-size check, the per-cell table, LLM operations, the figures.
+  absolute gain, per distribution), the transfer table, the relative improvement against each baseline
+  (a policy-by-baseline summary, and the paper's per-cell table for every policy that is no baseline), the
+  team-size check, the per-cell table, LLM operations, the figures.
 """
 
 from __future__ import annotations
@@ -59,6 +65,117 @@ def _fmt(value: Any, digits: int = 3) -> str:
     return f"{value:.{digits}g}" if isinstance(value, float) else str(value)
 
 
+def _cell_order(rows) -> list[tuple]:
+    from llmforage.experiments.summary import distribution_key, sort_key
+
+    keys = dict.fromkeys((r["distribution"], r["robots"], r["arena"]) for r in rows)
+    return sorted(keys, key=lambda c: (distribution_key(c[0]), sort_key(c[1]), sort_key(c[2])))
+
+
+def _pct(value: float | None) -> str:
+    return "" if value is None else f"{100 * value:+.1f}%"
+
+
+def _grid_table(
+    rows, columns: list[str], column_key: str, value_key: str, text, totals, total_key: str, extra=None
+) -> list[str]:
+    """A markdown table: one row per cell (distribution, robots, arena), one column per ``columns`` entry
+    (rows matched on ``column_key``), the cell ``text(row[value_key])``; then a mean row per scope from
+    ``totals`` (matched on ``column_key`` and ``scope``, value ``total_key``).  ``extra``: (title, cell ->
+    text), a column before the others."""
+    head = ["distribution", "robots", "arena", *([extra[0]] if extra else []), *columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    by = {(r["distribution"], r["robots"], r["arena"], r[column_key]): r for r in rows}
+    for cell in _cell_order(rows):
+        values = [text(by[(*cell, c)][value_key]) if (*cell, c) in by else "" for c in columns]
+        first = [extra[1](cell)] if extra else []
+        lines.append("| " + " | ".join([cell[0], str(cell[1]), f"{cell[2]:g}", *first, *values]) + " |")
+    by_scope = {(t[column_key], t["scope"]): t for t in totals}
+    scopes = dict.fromkeys(t["scope"] for t in totals if t["scope"] != "all")
+    for scope in [*scopes, "all"]:
+        values = [text(by_scope[(c, scope)][total_key]) if (c, scope) in by_scope else "" for c in columns]
+        label = "**mean, all cells**" if scope == "all" else f"mean, {scope}"
+        lines.append("| " + " | ".join([label, "", "", *([""] if extra else []), *values]) + " |")
+    return lines
+
+
+def _transfer_lines(report: SweepReport) -> list[str]:
+    if report.oracle is None:
+        return []
+    policies = [*report.compared, *(b for b in report.baselines if b != report.oracle)]
+    oracle_means = {(r["distribution"], r["robots"], r["arena"]): r["oracle_mean"] for r in report.transfer}
+    return [
+        f"## Transfer: mean deposits relative to the per-configuration GA ({report.oracle})",
+        "",
+        f"Each cell: a policy's mean deposits over {report.oracle}'s in that cell (1.00: as good as a GA "
+        "tuned for that very cell; 1 - ratio is what the policy gives up there, for the GA-CPFAs the cost "
+        "of training on one cell).  Mean rows: the mean of the per-cell ratios (`transfer_totals.csv` "
+        "also has the pooled ratio, total deposits over the oracle's).",
+        "",
+        *_grid_table(
+            report.transfer, policies, "policy", "ratio", lambda v: _fmt_ratio(v),
+            report.transfer_totals, "mean_ratio",
+            extra=(f"{report.oracle} mean", lambda cell: _fmt_num(oracle_means.get(cell))),
+        ),
+        "",
+    ]  # fmt: skip
+
+
+def _fmt_ratio(value: float | None) -> str:
+    return "" if value is None else f"{value:.2f}"
+
+
+def _fmt_num(value: float | None) -> str:
+    return "" if value is None else f"{value:.1f}"
+
+
+def _relative_lines(report: SweepReport) -> list[str]:
+    if not report.relative:
+        return []
+    baselines = list(report.baselines)
+    ordered = [*report.compared, *baselines, *([report.oracle] if report.oracle else [])]
+    policies = [p for p in dict.fromkeys(ordered) if any(r["policy"] == p for r in report.relative)]
+    totals = {(t["policy"], t["baseline"], t["scope"]): t for t in report.relative_totals}
+    scopes = list(dict.fromkeys(t["scope"] for t in report.relative_totals if t["scope"] != "all"))
+    lines = [
+        "## Relative improvement against each baseline",
+        "",
+        "The paper's measure, (policy mean - baseline mean) / baseline mean per cell, averaged over the "
+        "cells, with each baseline in turn (rows: the policy, columns: the baseline; in brackets the cells "
+        "it wins).  How much of an improvement the choice of baseline alone explains.",
+        "",
+    ]
+    for scope in ["all", *scopes]:
+        lines += [
+            f"### {'All cells' if scope == 'all' else scope}",
+            "",
+            "| policy | " + " | ".join(f"vs {b}" for b in baselines) + " |",
+            "|" + "---|" * (len(baselines) + 1),
+        ]
+        for policy in policies:
+            cells = []
+            for b in baselines:
+                t = totals.get((policy, b, scope))
+                won = "" if t is None else f" ({t['wins']}/{t['cells']})"
+                cells.append("" if t is None else (_pct(t["mean_rel_improvement"]) or "n/a") + won)
+            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+        lines.append("")
+    for policy in report.compared:
+        mine = [r for r in report.relative if r["policy"] == policy]
+        if not mine:
+            continue
+        lines += [
+            f"### {policy} against each baseline, per cell (the paper's table)",
+            "",
+            *_grid_table(
+                mine, baselines, "baseline", "rel_improvement", lambda v: _pct(v) or "n/a",
+                [t for t in report.relative_totals if t["policy"] == policy], "mean_rel_improvement",
+            ),
+            "",
+        ]  # fmt: skip
+    return lines
+
+
 def write_report(store_path: str | Path, out_dir: str | Path, baseline: str | None = None) -> dict[str, Any]:
     """Write the report files; returns their paths and the headline numbers."""
     report = read_report(store_path, baseline)
@@ -77,6 +194,9 @@ def write_report(store_path: str | Path, out_dir: str | Path, baseline: str | No
         "totals": report.totals,
         "team_size": report.team,
         "llm": report.llm,
+        "oracle": report.oracle,
+        "transfer_totals": report.transfer_totals,
+        "relative_totals": report.relative_totals,
     }
 
 
@@ -108,7 +228,8 @@ def _markdown(report: SweepReport, files: dict[str, Path]) -> str:
             f"{'n/a' if rel is None else f'{100 * rel:+.1f}%'}; mean absolute gain "
             f"{t['mean_gain']:+.1f} resources per trial"
         )
-    lines += ["", "## Team size: do deposits rise with the number of robots?", ""]
+    lines += ["", *_transfer_lines(report), *_relative_lines(report)]
+    lines += ["## Team size: do deposits rise with the number of robots?", ""]
     for policy in sorted({t["policy"] for t in team}):
         mine = [t for t in team if t["policy"] == policy]
         rising = sum(t["rising"] for t in mine)
