@@ -35,12 +35,79 @@ def test_paper_preset_is_the_papers_protocol():
     # the paper's order and cells: exactly config.presets.paper_grid()
     expected = [(c.trial.robots, c.arena.size, c.resources.distribution) for c in paper_grid()]
     assert cells == expected
-    assert [p.name for p in spec.policies] == ["GA-CPFA", "LLM-Foraging"]
+    protocol = [f"GA-CPFA protocol seed {n}" for n in range(5)]
+    assert [p.name for p in spec.policies] == [
+        "LLM-Foraging", "GA-CPFA warm-started", *protocol, "GA-CPFA per-config", "CPFAExample", "rules",
+    ]  # fmt: skip
     llm = spec.policy("LLM-Foraging")
     assert (llm.backend, llm.model, llm.latency, llm.timeout) == ("openai", "gpt-5-mini", "fixed:6.6", 30.0)
-    assert spec.baseline == "GA-CPFA"
+    assert spec.baseline == "GA-CPFA warm-started"
+    assert spec.policy("GA-CPFA warm-started").params == "shipped"
+    assert [spec.policy(name).params for name in protocol] == [f"paper-protocol-{n}" for n in range(5)]
+    assert spec.policy("GA-CPFA per-config").params_dir == "shipped"
+    assert spec.roles == ("GA-CPFA per-config", ["GA-CPFA warm-started", *protocol, "GA-CPFA per-config",
+                                                 "CPFAExample", "rules"])  # fmt: skip
     assert spec.seeds == list(range(10))
     assert len(loaded.sha256) == 64
+
+
+def test_transfer_preset_runs_every_baseline_on_the_paper_grid():
+    spec = load_experiment("transfer").spec
+    assert spec.grid.cells() == load_experiment("paper").spec.grid.cells()
+    assert (spec.experiment.trials, spec.experiment.duration) == (10, 1200.0)
+    params = {p.name: getattr(p, "params", None) for p in spec.policies if p.kind == "cpfa"}
+    assert params == {
+        **{f"GA-CPFA protocol seed {n}": f"paper-protocol-{n}" for n in range(5)},
+        "GA-CPFA warm-started": "shipped",
+        "CPFAExample": "cpfa-example",
+    }
+    assert {p.kind for p in spec.policies} == {"cpfa", "cpfa-per-config", "rules", "llm"}
+    assert spec.policy("LLM-Foraging").backend == "embedded"
+    assert spec.experiment.oracle == "GA-CPFA per-config" and spec.roles[0] == "GA-CPFA per-config"
+    assert "LLM-Foraging" not in spec.roles[1] and len(spec.roles[1]) == 9
+
+
+@pytest.mark.parametrize("preset", ["paper", "transfer"])
+def test_every_named_set_of_the_presets_loads_for_every_cell(preset):
+    from llmforage.config import load_params
+    from llmforage.config.named_params import PER_CONFIG_DIR, protocol_params_path
+    from llmforage.experiments.sweep import experiment_cells, policy_params
+
+    loaded = load_experiment(preset)
+    cells = experiment_cells(loaded)
+    per_config = next(p for p in loaded.spec.policies if p.kind == "cpfa-per-config")
+    tuned = {c.label: policy_params(loaded, per_config, c) for c in cells}
+    assert tuned == {c.label: load_params(PER_CONFIG_DIR / f"{c.label}.toml") for c in cells}
+    assert len(set(tuned.values())) > 1  # each cell its own GA's parameters
+    for n in range(5):
+        spec = loaded.spec.policy(f"GA-CPFA protocol seed {n}")
+        assert policy_params(loaded, spec, cells[0]) == load_params(protocol_params_path(n))
+
+
+def test_a_misspelt_parameter_set_is_refused_with_the_names():
+    for bad in ("paper-protocol-9", "shiped", "ga_cpfa"):
+        with pytest.raises(ConfigError) as info:
+            parse_experiment(BASE.replace('kind = "cpfa"', f'kind = "cpfa"\nparams = "{bad}"'), "exp.toml")
+        message = str(info.value)
+        assert "policies.0" in message and bad in message
+        assert all(
+            name in message for name in ("shipped", "cpfa-example", "paper-protocol-0", "paper-protocol-4")
+        )
+    # a path is a path (relative to the file), even when it does not exist yet
+    loaded = parse_experiment(BASE.replace('kind = "cpfa"', 'kind = "cpfa"\nparams = "tuned/ga.toml"'))
+    assert loaded.spec.policies[0].params == "tuned/ga.toml"
+
+
+def test_oracle_and_baselines_must_be_policy_names():
+    two = BASE + '\n[[policies]]\nname = "rules"\nkind = "rules"\n'
+    spec = parse_experiment(two.replace("duration = 60.0", 'duration = 60.0\nbaselines = ["rules"]')).spec
+    assert spec.roles == (None, ["rules"])
+    for edit, needle in (
+        ('oracle = "nobody"', "experiment.oracle"),
+        ('baselines = ["nobody"]', "baselines[0]"),
+    ):
+        with pytest.raises(ConfigError, match=needle.replace("[", r"\[")):
+            parse_experiment(two.replace("duration = 60.0", f"duration = 60.0\n{edit}"))
 
 
 def test_quick_preset_is_small():

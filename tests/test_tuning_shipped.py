@@ -1,4 +1,5 @@
-"""The shipped GA-CPFA parameters: provenance, and better than CPFAExample on the training cell."""
+"""The shipped GA-CPFA parameters: provenance, and better than CPFAExample on the training cell; the paper
+protocol's cold GA runs and the per-configuration GA files (docs/data.md, "Which GA-CPFA is which")."""
 
 from __future__ import annotations
 
@@ -10,9 +11,11 @@ import pytest
 
 from llmforage.cli import DEFAULT_PARAMS
 from llmforage.config import PARAM_BOUNDS, CPFAParams, load_params, paper_training_cell
+from llmforage.config.named_params import PER_CONFIG_DIR, PROTOCOL_SEEDS, named_params, protocol_params_path
 from llmforage.experiments.runner import run_trials
 from llmforage.policies.cpfa import CPFAPolicy
 from llmforage.tuning import GASettings, run_ga
+from llmforage.tuning.output import toml_ready
 
 
 def test_shipped_file_loads_with_provenance():
@@ -53,12 +56,51 @@ def test_warm_start_puts_the_reference_genome_in_the_first_generation():
     assert not np.any(np.all(np.isclose(cold, CPFAParams().as_array()), axis=1))
 
 
+@pytest.mark.parametrize("seed", PROTOCOL_SEEDS)
+def test_protocol_files_are_the_papers_cold_ga(seed):
+    path = protocol_params_path(seed)
+    assert named_params(f"paper-protocol-{seed}") == load_params(path)
+    prov = tomllib.loads(path.read_text())["provenance"]
+    assert prov["seed"] == seed and prov["complete"] is True
+    assert prov["ga"] == {**GASettings.paper(seed=seed).model_dump(mode="json"), "seed": seed}
+    assert prov["ga"]["warm_start"] is False  # a random first population, as the paper's GA
+    assert prov["training"] == toml_ready(paper_training_cell())
+    assert len(prov["best_fitness_by_generation"]) == 30
+    assert prov["best_fitness"] == prov["best_fitness_by_generation"][-1]
+
+
+def test_the_shipped_per_config_files_are_one_warm_started_ga_per_paper_cell():
+    from llmforage.tuning import paper_cells
+
+    files = {p.stem: p for p in PER_CONFIG_DIR.glob("*.toml")}
+    cells = dict(paper_cells())
+    assert set(files) == set(cells)
+    for label, path in files.items():
+        prov = tomllib.loads(path.read_text())["provenance"]
+        assert prov["extra"]["label"] == label and prov["complete"] is True
+        assert prov["ga"] == {**GASettings.paper(seed=0, warm_start=True).model_dump(mode="json"), "seed": 0}
+        trained = cells[label].model_copy(
+            update={"trial": cells[label].trial.model_copy(update={"duration": 720.0})}
+        )
+        assert prov["training"] == toml_ready(trained)
+    # on the training cell it is the shipped GA: the same settings, seed and cell give the same parameters
+    assert load_params(files[paper_training_cell().label()]) == load_params(DEFAULT_PARAMS)
+
+
 @pytest.mark.slow
-def test_per_config_tuning_writes_one_file_per_paper_cell(tmp_path):
+def test_per_config_tuning_writes_one_file_per_paper_cell(tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
+    import llmforage.cli.tune as tune_command
     from llmforage.cli import app
+    from llmforage.cli.kernels import ensure_kernels
+    from llmforage.config import SimConfig
 
+    warmed = []
+    # the kernels are warmed once, on a configuration (a cell is a (label, config) pair)
+    monkeypatch.setattr(
+        tune_command, "ensure_kernels", lambda cfg, **kw: warmed.append(cfg) or ensure_kernels(cfg)
+    )
     res = CliRunner().invoke(
         app,
         ["tune", "--per-config", "--population", "2", "--generations", "1", "--trials", "1",
@@ -69,3 +111,4 @@ def test_per_config_tuning_writes_one_file_per_paper_cell(tmp_path):
     assert len(files) == 36
     labels = {tomllib.loads(f.read_text())["provenance"].get("label", f.stem) for f in files}
     assert len(labels) == 36
+    assert len(warmed) == 1 and isinstance(warmed[0], SimConfig)

@@ -17,7 +17,9 @@ StoreArg = Annotated[Path, typer.Argument(help="a results store (llmforage sweep
 
 
 def sweep(
-    experiment: Annotated[str, typer.Argument(help="experiment TOML file, or a preset: paper, quick")],
+    experiment: Annotated[
+        str, typer.Argument(help="experiment TOML file, or a preset: paper, transfer, quick")
+    ],
     store: Annotated[Path | None, typer.Option(help="results store (default: runs/<name>.sqlite)")] = None,
     executor: Annotated[str, typer.Option(help="process (default), inline or ray")] = "process",
     workers: Annotated[

@@ -39,8 +39,9 @@ the kind of a policy registered with ``llmforage.policies.register_policy``, its
 ``settings = { ... }`` table.
 
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
-the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.  The
-named sets are docs/data.md, "Which GA-CPFA is which".
+the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, LLM-Foraging against the named baselines),
+``transfer`` (the same grid: how the baselines trained on one cell transfer, against the per-configuration
+GA) and ``quick``.  The named sets are docs/data.md, "Which GA-CPFA is which".
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ from llmforage.config.models import DISTRIBUTIONS, Frozen, paper_resources
 from llmforage.config.named_params import PARAMS_NAMED, check_params_ref
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
 
-EXPERIMENT_PRESETS = ("paper", "quick")
+EXPERIMENT_PRESETS = ("paper", "quick", "transfer")
 #: A policy's CPFA parameters: a named set (``PARAMS_NAMED``) or a parameters TOML path.
 ParamsRef = Annotated[str, AfterValidator(check_params_ref)]
 
@@ -339,7 +340,7 @@ def parse_experiment(text: str, source: str = "<text>", folder: str = ".") -> Lo
 
 
 def load_experiment(path_or_preset: str | Path) -> LoadedExperiment:
-    """An experiment from a TOML file, or a shipped preset by name (``paper``, ``quick``)."""
+    """An experiment from a TOML file, or a shipped preset by name (``paper``, ``transfer``, ``quick``)."""
     text_name = str(path_or_preset)
     path = Path(text_name)
     if text_name in EXPERIMENT_PRESETS and not path.exists():
