@@ -152,9 +152,8 @@ def tune_every_cell(request: TuneRequest, settings) -> None:
     from llmforage.viz.fitness import plot_fitness
 
     cells = paper_cells()
-    ensure_kernels(
-        cells[0], trials=settings.population * settings.trials
-    )  # once here, not in every worker at the same time
+    # once here, not in every worker at the same time
+    ensure_kernels(cells[0][1], trials=settings.population * settings.trials)
     err.print(f"tuning {len(cells)} configurations with {request.workers} workers …")
     with process_pool(request.workers) as pool:
         files = tune_many(

@@ -7,6 +7,9 @@ docs/llm-foraging.md, "Experiment protocol").
     duration = 1200.0
     base_seed = 0
     baseline = "GA-CPFA"   # improvements are reported relative to this policy (default: the first)
+    # oracle = "GA per config"       # the transfer table's reference (default: the cpfa-per-config policy)
+    # baselines = ["GA-CPFA", ...]   # the relative tables' baselines (default: every cpfa, cpfa-per-config
+    #                                # and rules policy)
 
     [grid]                 # a named preset, or robots x arenas x distributions
     preset = "paper"
@@ -14,7 +17,13 @@ docs/llm-foraging.md, "Experiment protocol").
     [[policies]]
     name = "GA-CPFA"
     kind = "cpfa"
-    params = "shipped"     # the shipped GA-CPFA set; "cpfa-example"; or a parameters TOML path
+    params = "shipped"     # a named set (shipped: the warm-started GA; paper-protocol-0 .. -4: the paper's
+                           # cold GA, seed 0 .. 4; cpfa-example) or a parameters TOML path
+
+    [[policies]]
+    name = "GA per config"
+    kind = "cpfa-per-config"
+    params_dir = "shipped" # each cell's own GA (the package's files), or a folder of <label>.toml
 
     [[policies]]
     name = "LLM-Foraging"
@@ -31,7 +40,9 @@ the kind of a policy registered with ``llmforage.policies.register_policy``, its
 ``settings = { ... }`` table.
 
 Frozen models that reject unknown keys, like the rest of config; a relative path in the file is relative to
-the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, GA-CPFA vs LLM-Foraging) and ``quick``.
+the file.  ``presets`` ships ``paper`` (36 x 10, 1200 s, LLM-Foraging against the named baselines),
+``transfer`` (the same grid: how the baselines trained on one cell transfer, against the per-configuration
+GA) and ``quick``.  The named sets are docs/data.md, "Which GA-CPFA is which".
 """
 
 from __future__ import annotations
@@ -42,15 +53,17 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Discriminator, Field, Tag, field_validator, model_validator
+from pydantic import AfterValidator, Discriminator, Field, Tag, field_validator, model_validator
 
 from llmforage.config.errors import ConfigError
 from llmforage.config.loading import validate
 from llmforage.config.models import DISTRIBUTIONS, Frozen, paper_resources
+from llmforage.config.named_params import PARAMS_NAMED, check_params_ref
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
 
-EXPERIMENT_PRESETS = ("paper", "quick")
-PARAMS_NAMED = ("shipped", "cpfa-example")
+EXPERIMENT_PRESETS = ("paper", "quick", "transfer")
+#: A policy's CPFA parameters: a named set (``PARAMS_NAMED``) or a parameters TOML path.
+ParamsRef = Annotated[str, AfterValidator(check_params_ref)]
 
 
 class GridSpec(Frozen):
@@ -93,19 +106,23 @@ class CPFAPolicySpec(_PolicyBase):
     """The CPFA cascade with one parameter set for every cell."""
 
     kind: Literal["cpfa"]
-    params: str = Field("shipped", description="'shipped', 'cpfa-example' or a parameters TOML path")
+    params: ParamsRef = Field(
+        "shipped", description=f"a named set ({', '.join(PARAMS_NAMED)}) or a parameters TOML path"
+    )
 
 
 class PerConfigPolicySpec(_PolicyBase):
     """The CPFA cascade with each cell's own tuned parameters (``llmforage tune --per-config`` output)."""
 
     kind: Literal["cpfa-per-config"]
-    params_dir: str = Field(min_length=1, description="folder of per-cell parameter files")
+    params_dir: str = Field(
+        min_length=1, description="folder of per-cell parameter files; 'shipped': the package's own"
+    )
 
 
 class RulesPolicySpec(_PolicyBase):
     kind: Literal["rules"]
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
 
 
 class LLMPolicySpec(_PolicyBase):
@@ -118,7 +135,7 @@ class LLMPolicySpec(_PolicyBase):
     latency: str = Field("fixed:6.6", description="fixed:<s>, measured or none")
     timeout: float = Field(30.0, gt=0.0, le=3600.0, description="per-call budget, s")
     concurrency: int | None = Field(None, ge=1, le=4096)
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
     whitelist: Literal["paper", "feasible"] = Field(
         "paper", description="paper: the event's full action list; feasible: only what the robot can do"
     )
@@ -177,7 +194,7 @@ class ReplayPolicySpec(_PolicyBase):
 
     kind: Literal["replay"]
     log: str = Field(min_length=1, description="decision log (JSON lines), relative to the experiment file")
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
 
 
 #: Policy kinds registered beside the built-in ones (llmforage.policies.register_policy adds to it).
@@ -193,7 +210,7 @@ class RegisteredPolicySpec(_PolicyBase):
     """A policy registered with ``llmforage.policies.register_policy``; ``settings`` are its own."""
 
     kind: str
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
     settings: dict[str, Any] = Field(default_factory=dict, description="the registered policy's settings")
 
     @field_validator("kind")
@@ -225,6 +242,25 @@ PolicySpec = Annotated[
 ]
 
 
+#: Policy kinds that are baselines of the report's relative tables unless ``baselines`` names them.
+BASELINE_KINDS = ("cpfa", "cpfa-per-config", "rules")
+#: The kind whose policy is the transfer table's reference unless ``oracle`` names one.
+ORACLE_KIND = "cpfa-per-config"
+
+
+def policy_roles(
+    policies: list[tuple[str, str]], oracle: str | None = None, baselines: list[str] | None = None
+) -> tuple[str | None, list[str]]:
+    """From ``(name, kind)`` pairs in file order: the oracle (``oracle``, else the first policy of
+    :data:`ORACLE_KIND`, else None) and the baselines (``baselines``, else every policy of a
+    :data:`BASELINE_KINDS` kind, in file order)."""
+    if oracle is None:
+        oracle = next((name for name, kind in policies if kind == ORACLE_KIND), None)
+    if baselines is None:
+        baselines = [name for name, kind in policies if kind in BASELINE_KINDS]
+    return oracle, list(baselines)
+
+
 class ExperimentSpec(Frozen):
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     trials: int = Field(10, ge=1, le=100_000, description="trials per cell and policy")
@@ -234,6 +270,15 @@ class ExperimentSpec(Frozen):
     controller: Literal["reference", "continuous"] = "reference"
     tick: float = Field(0.1, gt=0.0, le=0.5)
     baseline: str | None = Field(None, description="policy the others are compared with (default: first)")
+    oracle: str | None = Field(
+        None, description="policy the transfer table divides by (default: the cpfa-per-config policy)"
+    )
+    baselines: list[str] | None = Field(
+        None,
+        description="policies the relative-improvement tables compare with (default: every policy of kind "
+        + ", ".join(BASELINE_KINDS)
+        + ")",
+    )
     batch: int | None = Field(None, ge=1, le=100_000, description="trials per task (default: all of a cell)")
 
 
@@ -249,10 +294,19 @@ class Experiment(Frozen):
         names = [p.name for p in self.policies]
         if len(set(names)) != len(names):
             raise ValueError(f"policy names must be unique, got {names}")
-        base = self.experiment.baseline
-        if base is not None and base not in names:
-            raise ValueError(f"experiment.baseline = {base!r} is not a policy name; allowed: {names}")
+        exp = self.experiment
+        named = [("baseline", exp.baseline), ("oracle", exp.oracle)]
+        named += [(f"baselines[{i}]", b) for i, b in enumerate(exp.baselines or [])]
+        for key, name in named:
+            if name is not None and name not in names:
+                raise ValueError(f"experiment.{key} = {name!r} is not a policy name; allowed: {names}")
         return self
+
+    @property
+    def roles(self) -> tuple[str | None, list[str]]:
+        """The transfer table's oracle and the relative tables' baselines (:func:`policy_roles`)."""
+        pairs = [(p.name, p.kind) for p in self.policies]
+        return policy_roles(pairs, self.experiment.oracle, self.experiment.baselines)
 
     @property
     def baseline(self) -> str:
@@ -303,7 +357,7 @@ def parse_experiment(text: str, source: str = "<text>", folder: str = ".") -> Lo
 
 
 def load_experiment(path_or_preset: str | Path) -> LoadedExperiment:
-    """An experiment from a TOML file, or a shipped preset by name (``paper``, ``quick``)."""
+    """An experiment from a TOML file, or a shipped preset by name (``paper``, ``transfer``, ``quick``)."""
     text_name = str(path_or_preset)
     path = Path(text_name)
     if text_name in EXPERIMENT_PRESETS and not path.exists():
