@@ -3,9 +3,10 @@ the GAs trained on) and at 1200 s (the paper's trial length), on the same fresh 
 docs/llm-foraging.md, "Baselines and transfer".
 
 Baselines: the paper-protocol GA runs (``paper-protocol-0`` .. ``-4``, each seed apart), the warm-started GA
-(``shipped``), CPFAExample's set, the rules policy (with the shipped set), and the per-configuration GA's
-file for the training cell.  Per baseline and duration: mean, sample sd and n of the deposits, and the
-paired mean difference to the warm-started GA with its 95 % interval (t distribution).  Prints JSON.
+(``shipped``), CPFAExample's set, the rules policy and the learned policy (both with the shipped set and
+LLM-Foraging's three decision points), and the per-configuration GA's file for the training cell.  Per
+baseline and duration: mean, sample sd and n of the deposits, and the paired mean difference to the
+warm-started GA with its 95 % interval (t distribution).  Prints JSON.
 
     .venv/bin/python benchmarks/baselines_training_cell.py [--trials 30] [--first-seed 1000000]
 """
@@ -40,6 +41,7 @@ def baselines() -> dict[str, tuple[str, object]]:
     out[f"GA-CPFA per-config ({label})"] = ("cpfa", load_params(PER_CONFIG_DIR / f"{label}.toml"))
     out["CPFAExample"] = ("cpfa", named_params("cpfa-example"))
     out["rules"] = ("rules", named_params("shipped"))
+    out["learned"] = ("learned", named_params("shipped"))
     return out
 
 

@@ -61,10 +61,12 @@ def test_transfer_preset_runs_every_baseline_on_the_paper_grid():
         "GA-CPFA warm-started": "shipped",
         "CPFAExample": "cpfa-example",
     }
-    assert {p.kind for p in spec.policies} == {"cpfa", "cpfa-per-config", "rules", "llm"}
+    assert {p.kind for p in spec.policies} == {"cpfa", "cpfa-per-config", "rules", "llm", "learned"}
     assert spec.policy("LLM-Foraging").backend == "embedded"
+    assert spec.policy("learned").weights == "shipped"
     assert spec.experiment.oracle == "GA-CPFA per-config" and spec.roles[0] == "GA-CPFA per-config"
-    assert "LLM-Foraging" not in spec.roles[1] and len(spec.roles[1]) == 9
+    # the learned policy, like the LLM, is compared with the baselines (it is trained on one cell too)
+    assert not {"LLM-Foraging", "learned"} & set(spec.roles[1]) and len(spec.roles[1]) == 9
 
 
 @pytest.mark.parametrize("preset", ["paper", "transfer"])
