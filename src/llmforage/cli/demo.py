@@ -48,7 +48,7 @@ def run_and_show_demo(out_dir: Path, trials: int, duration: float, seed: int, wi
             "[bold]feasible[/] (only actions the robot can carry out are offered; the paper offers the "
             "event's full list)"
         )
-    ensure_kernels(cfg, always=True)  # before the clock of the first policy starts
+    ensure_kernels(cfg, trials=trials, always=True)  # before the clock of the first policy starts
 
     def say_time(name: str, seconds: float) -> None:
         err.print(f"  {name}: ran in {seconds:.1f} s")
