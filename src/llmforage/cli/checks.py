@@ -50,7 +50,7 @@ def check_choice(name: str, value: str, allowed: Iterable[str]) -> str:
 
 def check_seed(name: str, seed: int, trials: int = 1) -> None:
     """Seeds ``seed .. seed + trials - 1`` within [0, 2^62]: they are stored as 64-bit integers."""
-    from llmforage.experiments.runner import MAX_SEED
+    from llmforage.config.models import MAX_SEED
 
     if not 0 <= seed <= MAX_SEED - (trials - 1):
         extra = f" - {trials - 1} (the last trial's seed is seed + trials - 1)" if trials > 1 else ""

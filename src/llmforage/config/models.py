@@ -230,6 +230,17 @@ class ResourceConfig(Frozen):
     max_tries: int = Field(10_000, ge=1, le=10_000_000, description="rejection-sampling tries per cluster")
 
 
+#: Seeds (a run's base seed, a trial's seed) stay within [0, MAX_SEED]: they are stored as 64-bit integers.
+MAX_SEED = 2**62
+
+
+def draw_seed() -> int:
+    """A base seed from fresh entropy, for an unseeded run (which records it)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence().entropy % MAX_SEED)
+
+
 class DecisionConfig(Frozen):
     """Which CPFA choices are decision points (docs/llm-foraging.md, "Three decision points")."""
 
@@ -242,7 +253,7 @@ class TrialConfig(Frozen):
     robots: int = Field(6, ge=1, le=10_000)
     duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds")
     tick: float = Field(0.1, gt=0.0, le=0.5, description="integration step, s; must divide 0.5 s")
-    seed: int | None = Field(None, ge=0, le=2**62, description="base seed of a run (trial i: seed + i)")
+    seed: int | None = Field(None, ge=0, le=MAX_SEED, description="base seed of a run (trial i: seed + i)")
     start_jitter: float = Field(
         0.001,
         ge=0.0,
@@ -293,6 +304,14 @@ class SimConfig(Frozen):
     @property
     def preset(self) -> RobotPreset:
         return ROBOT_PRESETS[self.robot]
+
+    def with_starvation(self, starvation: bool) -> SimConfig:
+        """This configuration with the starvation event on (LLM-Foraging's three decision points, p_r off)
+        or off (the CPFA's p_r); itself when it already is (docs/llm-foraging.md, "Three decision points")."""
+        if self.decisions.starvation == bool(starvation):
+            return self
+        decisions = self.decisions.model_copy(update={"starvation": bool(starvation)})
+        return self.model_copy(update={"decisions": decisions})
 
     def label(self) -> str:
         return (

@@ -26,7 +26,7 @@ import dataclasses
 
 import numpy as np
 
-from llmforage.config.models import DecisionConfig, SimConfig
+from llmforage.config.models import MAX_SEED, SimConfig, draw_seed
 from llmforage.decisions.fallback import fallback_actions
 from llmforage.decisions.features import N_ACTIONS, N_FEATURES, action_masks, feature_matrix
 from llmforage.decisions.observation import WHITELISTS, robot_id
@@ -41,8 +41,6 @@ MASKED_ACTIONS = ("raise", "fallback")
 #: Spare trials of a vector environment: one per this many sub-environments (at least one); enough that an
 #: autoreset rarely finds none ready (episodes of a batch end a few at a time).
 ENVS_PER_SPARE = 8
-#: Trial seeds stay within [0, MAX_SEED] (as experiments.runner's; stored as 64-bit integers).
-MAX_SEED = 2**62
 #: The message every environment module raises when gymnasium or pettingzoo is missing.
 MISSING_EXTRA = "llmforage.envs needs gymnasium and pettingzoo: pip install 'llmforage[env]'"
 
@@ -63,20 +61,12 @@ def check_seed(field: str, seed: object) -> int:
     return int(seed)
 
 
-def draw_seed() -> int:
-    """A base seed from fresh entropy (an unseeded environment records the seeds it drew)."""
-    return int(np.random.SeedSequence().entropy % MAX_SEED)
-
-
 def decision_config(config: SimConfig) -> SimConfig:
     """``config`` with LLM-Foraging's three decision points: the starvation event on, p_r off (as
     experiments.runner.prepare_config does for a policy with ``uses_starvation``)."""
     if not isinstance(config, SimConfig):
         raise ValueError(f"config: expected a llmforage.config.SimConfig, got {type(config).__name__}")
-    if config.decisions.starvation:
-        return config
-    dec = DecisionConfig(**{**config.decisions.model_dump(), "starvation": True})
-    return config.model_copy(update={"decisions": dec})
+    return config.with_starvation(True)
 
 
 class SeedPlan:
@@ -423,7 +413,6 @@ def _at(field: str, i: int, n: int) -> str:
 __all__ = [
     "ENVS_PER_SPARE",
     "MASKED_ACTIONS",
-    "MAX_SEED",
     "MISSING_EXTRA",
     "DecisionStream",
     "SeedPlan",
@@ -431,5 +420,4 @@ __all__ = [
     "check_choice",
     "check_seed",
     "decision_config",
-    "draw_seed",
 ]

@@ -20,19 +20,10 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from llmforage.config.models import DecisionConfig, SimConfig
+from llmforage.config.models import SimConfig, draw_seed
 from llmforage.engine.sim import Simulation, TrialResult
 from llmforage.engine.trajectory import Trajectory
 from llmforage.policies import uses_starvation
-
-#: Seeds (base seed + trial index) stay within [0, MAX_SEED] (they are stored as 64-bit integers).
-MAX_SEED = 2**62
-
-
-def draw_seed() -> int:
-    return int(np.random.SeedSequence().entropy % (2**62))
 
 
 class Terminated(KeyboardInterrupt):
@@ -134,11 +125,7 @@ def interruption_reason(cause: BaseException) -> str:
 def prepare_config(cfg: SimConfig, policy: object) -> SimConfig:
     """LLM-Foraging's starvation event replaces p_r; the CPFA keeps p_r (docs/llm-foraging.md, "Three
     decision points")."""
-    starvation = uses_starvation(policy)
-    if cfg.decisions.starvation == starvation:
-        return cfg
-    dec = DecisionConfig(**{**cfg.decisions.model_dump(), "starvation": starvation})
-    return cfg.model_copy(update={"decisions": dec})
+    return cfg.with_starvation(uses_starvation(policy))
 
 
 def run_trials(

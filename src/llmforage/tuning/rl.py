@@ -44,7 +44,7 @@ from pydantic import Field
 
 import llmforage
 from llmforage.config import SHIPPED_PARAMS, ConfigError, SimConfig, load_params, paper_training_cell
-from llmforage.config.models import DecisionConfig, Frozen
+from llmforage.config.models import Frozen
 from llmforage.decisions.features import LAYOUT_ID
 from llmforage.policies.learned import LearnedPolicy, LearnedWeights
 
@@ -127,9 +127,7 @@ def training_config(duration: float = 1200.0) -> SimConfig:
     """The paper's training cell (6 robots, 8 x 8 m, 128 powerlaw) with the shipped GA-CPFA parameters
     (what the rules and LLM policies run with) and LLM-Foraging's starvation event."""
     cfg = paper_training_cell(duration=duration)
-    cfg = cfg.model_copy(update={"params": load_params(SHIPPED_PARAMS)})
-    decisions = DecisionConfig(**{**cfg.decisions.model_dump(), "starvation": True})
-    return cfg.model_copy(update={"decisions": decisions})
+    return cfg.model_copy(update={"params": load_params(SHIPPED_PARAMS)}).with_starvation(True)
 
 
 def train_seed(seed: int) -> int:
