@@ -45,8 +45,8 @@ import hashlib
 import numpy as np
 
 from llmforage.decisions.observation import WHITELISTS, check_batch
-from llmforage.engine.codes import ALLOWED, Action, Event
-from llmforage.engine.requests import DecisionBatch
+from llmforage.engine.codes import Action, Event
+from llmforage.engine.requests import ALLOWED_TABLE, DecisionBatch
 
 FEATURES: tuple[str, ...] = (
     "robot",
@@ -81,11 +81,6 @@ LAYOUT_ID = (
     "obs-v1-"
     + hashlib.sha256((",".join(FEATURES) + "|" + ",".join(a.name for a in Action)).encode()).hexdigest()[:8]
 )
-
-#: (event code, action code) -> allowed by the event's whitelist.
-_ALLOWED = np.zeros((len(Event), N_ACTIONS), dtype=bool)
-for _event, _actions in ALLOWED.items():
-    _ALLOWED[int(_event), [int(a) for a in _actions]] = True
 
 
 def _zero_nan(values: np.ndarray) -> np.ndarray:
@@ -142,7 +137,7 @@ def action_masks(batch: DecisionBatch, whitelist: str = "paper") -> np.ndarray:
     if whitelist not in WHITELISTS:
         raise ValueError(f"whitelist = {whitelist!r}; allowed: {', '.join(WHITELISTS)}")
     check_batch(batch)
-    mask = _ALLOWED[batch.event.astype(np.int64)].copy()
+    mask = ALLOWED_TABLE[batch.event.astype(np.int64)]  # fancy indexing: a new array
     if whitelist == "feasible":
         mask[~batch.has_site.astype(bool), int(Action.USE_SITE_FIDELITY)] = False
         mask[batch.pheromone_count <= 0, int(Action.FOLLOW_PHEROMONE)] = False

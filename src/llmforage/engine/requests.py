@@ -13,7 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from llmforage.engine.codes import Action, Event
+from llmforage.engine.codes import ALLOWED, Action, Event
+
+#: ``ALLOWED`` as a table: ``ALLOWED_TABLE[event, action]`` is True where the event's whitelist has the
+#: action (a batch's answers are checked, or its masks made, in one lookup).  Read-only.
+ALLOWED_TABLE = np.zeros((len(Event), len(Action)), dtype=bool)
+for _event, _actions in ALLOWED.items():
+    ALLOWED_TABLE[int(_event), [int(a) for a in _actions]] = True
+ALLOWED_TABLE.flags.writeable = False
 
 
 @dataclass(frozen=True)

@@ -28,10 +28,10 @@ from llmforage.config.models import SimConfig
 from llmforage.engine import driver
 from llmforage.engine import nest as N
 from llmforage.engine import state as S
-from llmforage.engine.codes import ALLOWED, Action, Event
+from llmforage.engine.codes import Action, Event
 from llmforage.engine.cpfa_logic import apply_actions
 from llmforage.engine.pheromones import request_fields
-from llmforage.engine.requests import Actions, DecisionBatch
+from llmforage.engine.requests import ALLOWED_TABLE, Actions, DecisionBatch
 from llmforage.engine.trajectory import Trajectory
 from llmforage.world.layout import Arena, LayoutError, place_resources, start_poses
 
@@ -51,12 +51,6 @@ def kernel_choice(n_trials: int, max_robots: int, threads: int, controller: str 
     if threads > 1 and controller == "reference" and max_robots >= INTRA_MIN_ROBOTS:
         return "robots" if n_trials < threads else "trials"
     return "serial"
-
-
-_ALLOWED_TABLE = np.zeros((len(Event), len(Action)), dtype=bool)
-for _event, _actions in ALLOWED.items():
-    for _action in _actions:
-        _ALLOWED_TABLE[int(_event), int(_action)] = True
 
 
 @dataclass(frozen=True)
@@ -210,7 +204,7 @@ class Simulation:
                 continue
             key = (c.robot, c.arena, c.resources, s.seed)
             if key not in cache:
-                cache[key] = place_resources(c, np.random.default_rng(s.layout), a)
+                cache[key] = _seeded_layout(c, s, a)
             layouts.append(cache[key])
         ni = max(max(len(x) for x in layouts), 1)
         robots = np.zeros((nb, nr), dtype=S.ROBOT)
@@ -224,9 +218,7 @@ class Simulation:
         self._ncx = int(math.ceil(2 * self._half / self._cell)) + 1
         cstart = np.zeros((nb, self._ncx * self._ncx + 1), dtype=np.int64)
         citems = np.zeros((nb, ni), dtype=np.int64)
-        pher = np.zeros((nb, cfgs[0].pheromones.capacity), dtype=S.PHEROMONE)
-        pher["t"] = S.EMPTY_SLOT
-        pher["t_laid"] = S.EMPTY_SLOT
+        pher = _empty_pheromones((nb, cfgs[0].pheromones.capacity))
         self.layouts = layouts
         self.arenas = arenas
         consts = make_consts(cfgs[0], self.dt, self.check_every)
@@ -317,21 +309,18 @@ class Simulation:
         for b, seed in zip(idx.tolist(), seeds, strict=True):
             cfg = self.configs[b]
             fresh = TrialSeeds.from_seed(seed)
-            layout = place_resources(cfg, np.random.default_rng(fresh.layout), self.arenas[b])
+            layout = _seeded_layout(cfg, fresh, self.arenas[b])
             if len(layout) > self.items.shape[1]:
                 raise ValueError(f"reset_trials: seed {seed} places more items than row {b} holds")
             self.trial_seeds[b] = fresh
             self._seed_array[b] = fresh.seed
             self.layouts[b] = layout
         # every per-trial array back to what _build allocates
-        empty_pher = np.zeros(1, dtype=S.PHEROMONE)
-        empty_pher["t"] = S.EMPTY_SLOT
-        empty_pher["t_laid"] = S.EMPTY_SLOT
         for name in ("robots", "rng", "trials", "items", "ialive", "cstart", "citems", "tick", "ev", "ev_n"):
             getattr(self, name)[idx] = 0
         for name in ("nest_dep", "nest_queue", "nest_band"):
             getattr(self, name)[idx] = 0
-        self.pher[idx] = empty_pher[0]
+        self.pher[idx] = _empty_pheromones(1)[0]
         if self.record_every > 0:
             self.fr_pose[:, idx] = 0
             self.fr_int[:, idx] = 0
@@ -490,11 +479,11 @@ class Simulation:
         robot = np.ascontiguousarray(robot, dtype=np.int64)
         act = np.ascontiguousarray(action, dtype=np.int64)
         event = np.asarray(event, dtype=np.int64)
-        if np.any((act < 0) | (act >= len(Action))) or not np.all(_ALLOWED_TABLE[event, act]):
+        if np.any((act < 0) | (act >= len(Action))) or not np.all(ALLOWED_TABLE[event, act]):
             bad = [
                 (Event(int(e)).name, int(a))
                 for e, a in zip(event, act, strict=True)
-                if not (0 <= a < len(Action) and _ALLOWED_TABLE[e, a])
+                if not (0 <= a < len(Action) and ALLOWED_TABLE[e, a])
             ]
             raise ValueError(f"actions not allowed for their events: {bad[:5]}")
         if np.any(self.robots["req"][trial, robot] != S.REQ_OUT):
@@ -633,6 +622,19 @@ class Simulation:
             pheromone_capacity=int(self.pher.shape[1]),
             pheromone_clock=int(self.consts[0]["pher_clock"]),
         )
+
+
+def _seeded_layout(cfg: SimConfig, seeds: TrialSeeds, arena: Arena) -> np.ndarray:
+    """The resource layout of a trial's seed (its own SeedSequence child)."""
+    return place_resources(cfg, np.random.default_rng(seeds.layout), arena)
+
+
+def _empty_pheromones(shape: int | tuple[int, ...]) -> np.ndarray:
+    """Pheromone slots with nothing laid in them."""
+    pher = np.zeros(shape, dtype=S.PHEROMONE)
+    pher["t"] = S.EMPTY_SLOT
+    pher["t_laid"] = S.EMPTY_SLOT
+    return pher
 
 
 def _checked_layout(items: np.ndarray, arena: Arena, b: int) -> np.ndarray:

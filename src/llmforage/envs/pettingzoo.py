@@ -29,6 +29,7 @@ from llmforage.config.presets import paper_training_cell
 from llmforage.decisions.features import N_ACTIONS, N_FEATURES
 from llmforage.decisions.observation import robot_id
 from llmforage.envs.core import MISSING_EXTRA, StreamEnv
+from llmforage.envs.vector import observation_space as features_space
 
 try:
     from gymnasium import spaces
@@ -76,7 +77,7 @@ class ForagingAECEnv(StreamEnv, AECEnv):
         self.observation_spaces = {
             agent: spaces.Dict(
                 {
-                    "observation": spaces.Box(-np.inf, np.inf, (N_FEATURES,), np.float32),
+                    "observation": features_space(),
                     "action_mask": spaces.Box(0, 1, (N_ACTIONS,), np.int8),
                 }
             )
