@@ -161,6 +161,14 @@ def summary_table(rows: Iterable[Mapping[str, Any]], baseline: str | None = None
     return out
 
 
+def _scopes(rows: list[dict[str, Any]]) -> list[str]:
+    return ["all", *sorted({r["distribution"] for r in rows}, key=distribution_key)]
+
+
+def _in_scope(row: Mapping[str, Any], scope: str) -> bool:
+    return scope == "all" or row["distribution"] == scope
+
+
 def policy_totals(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Headline numbers per non-baseline policy, over all cells (scope "all") and per distribution: cells
     compared, wins / ties / losses against the baseline, mean per-cell relative improvement and mean gain
@@ -169,9 +177,8 @@ def policy_totals(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
     compared = [r for r in table if r["baseline"] is not None and r["policy"] != r["baseline"]]
     for policy in order_policies([r["policy"] for r in compared]):
         mine = [r for r in compared if r["policy"] == policy and r["gain"] is not None]
-        scopes = ["all", *sorted({r["distribution"] for r in mine}, key=distribution_key)]
-        for scope in scopes:
-            sel = [r for r in mine if scope == "all" or r["distribution"] == scope]
+        for scope in _scopes(mine):
+            sel = [r for r in mine if _in_scope(r, scope)]
             rels = [r["rel_improvement"] for r in sel if r["rel_improvement"] is not None]
             out.append(
                 {
@@ -187,14 +194,6 @@ def policy_totals(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 }
             )
     return out
-
-
-def _scopes(rows: list[dict[str, Any]]) -> list[str]:
-    return ["all", *sorted({r["distribution"] for r in rows}, key=distribution_key)]
-
-
-def _in_scope(row: Mapping[str, Any], scope: str) -> bool:
-    return scope == "all" or row["distribution"] == scope
 
 
 def transfer_table(rows: Iterable[Mapping[str, Any]], oracle: str) -> list[dict[str, Any]]:
