@@ -95,6 +95,9 @@ def test_a_misspelt_parameter_set_is_refused_with_the_names():
         assert all(
             name in message for name in ("shipped", "cpfa-example", "paper-protocol-0", "paper-protocol-4")
         )
+    # a learned policy's parameters are checked as every other kind's
+    with pytest.raises(ConfigError, match="shiped"):
+        parse_experiment(BASE.replace('kind = "cpfa"', 'kind = "learned"\nparams = "shiped"'), "exp.toml")
     # a path is a path (relative to the file), even when it does not exist yet
     loaded = parse_experiment(BASE.replace('kind = "cpfa"', 'kind = "cpfa"\nparams = "tuned/ga.toml"'))
     assert loaded.spec.policies[0].params == "tuned/ga.toml"

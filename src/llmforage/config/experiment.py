@@ -57,7 +57,7 @@ from pydantic import AfterValidator, Discriminator, Field, Tag, field_validator,
 
 from llmforage.config.errors import ConfigError
 from llmforage.config.loading import validate
-from llmforage.config.models import DISTRIBUTIONS, Frozen, paper_resources
+from llmforage.config.models import DISTRIBUTIONS, MAX_SEED, Frozen, paper_resources
 from llmforage.config.named_params import PARAMS_NAMED, check_params_ref
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
 
@@ -185,7 +185,7 @@ class LearnedPolicySpec(_PolicyBase):
     whitelist: Literal["paper", "feasible"] | None = Field(
         None, description="mask of the argmax (default: the whitelist the weights were trained with)"
     )
-    params: str = "shipped"
+    params: ParamsRef = "shipped"
 
 
 class ReplayPolicySpec(_PolicyBase):
@@ -265,7 +265,7 @@ class ExperimentSpec(Frozen):
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     trials: int = Field(10, ge=1, le=100_000, description="trials per cell and policy")
     duration: float = Field(1200.0, gt=0.0, le=1e7, description="simulated seconds per trial")
-    base_seed: int = Field(0, ge=0, le=2**62)
+    base_seed: int = Field(0, ge=0, le=MAX_SEED)
     robot: Literal["turtlebot3", "footbot"] = "turtlebot3"
     controller: Literal["reference", "continuous"] = "reference"
     tick: float = Field(0.1, gt=0.0, le=0.5)
