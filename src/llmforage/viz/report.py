@@ -225,7 +225,7 @@ def _markdown(report: SweepReport, files: dict[str, Path]) -> str:
         lines.append(
             f"- {t['policy']} vs {t['baseline']}, {scope}: wins {t['wins']} of {t['cells']} "
             f"({t['ties']} tied, {t['losses']} lost); mean per-cell relative improvement "
-            f"{'n/a' if rel is None else f'{100 * rel:+.1f}%'}; mean absolute gain "
+            f"{_pct(rel) or 'n/a'}; mean absolute gain "
             f"{t['mean_gain']:+.1f} resources per trial"
         )
     lines += ["", *_transfer_lines(report), *_relative_lines(report)]
