@@ -11,6 +11,9 @@ import importlib
 import os
 import shutil
 import signal
+import subprocess
+import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -55,3 +58,28 @@ def interruptible() -> None:
     Python then never raises KeyboardInterrupt in the child, so a test run from such a job (a CI runner's
     background step) would see the command finish instead of stop."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def stop_when(
+    proc: subprocess.Popen,
+    ready: Callable[[], bool],
+    sig: int,
+    what: str,
+    *,
+    wait_s: float = 300.0,
+    poll_s: float = 0.05,
+    end_s: float = 120.0,
+) -> tuple[str, str]:
+    """Wait (up to ``wait_s``) until ``ready()`` or the command ends, require it still running ("``what``
+    ended before it could be stopped"), send it ``sig`` and return its (stdout, stderr); a command still
+    alive after that is killed, so no test leaves one behind."""
+    try:
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline and proc.poll() is None and not ready():
+            time.sleep(poll_s)
+        assert proc.poll() is None, f"{what} ended before it could be stopped"
+        proc.send_signal(sig)
+        return proc.communicate(timeout=end_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()

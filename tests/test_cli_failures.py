@@ -9,14 +9,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 from typer.testing import CliRunner
 
 from llm_server import LLM_EXPERIMENT, FaultPlan, LoopbackLLMServer, NonLLMServer, closed_port_url
 from llmforage.cli import app
-from needs import interruptible, need_module
+from needs import interruptible, need_module, stop_when
 
 runner = CliRunner()
 
@@ -256,14 +255,10 @@ def test_ctrl_c_and_sigterm_keep_the_decision_log_and_the_counts_so_far(sent, co
         proc = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=interruptible
         )
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline and proc.poll() is None:
-            if log.exists() and len(log.read_text().splitlines()) >= 5:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, "the run ended before it could be stopped"
-        proc.send_signal(sent)
-        stdout, stderr = proc.communicate(timeout=60)
+        stdout, stderr = stop_when(
+            proc, lambda: log.exists() and len(log.read_text().splitlines()) >= 5, sent, "the run",
+            wait_s=90, end_s=60,
+        )  # fmt: skip
     assert proc.returncode == code, stderr
     data = json.loads(stdout)
     assert data["interrupted"]["reason"] == signal.Signals(sent).name

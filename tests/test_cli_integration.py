@@ -23,7 +23,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from needs import interruptible
+from needs import interruptible, stop_when
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 #: The ``llmforage`` console script, run by the interpreter of these tests (pyproject: llmforage.cli:main).
@@ -126,18 +126,10 @@ def test_sigterm_during_a_sweep_keeps_the_finished_trials_and_a_rerun_resumes(tm
         text=True,
         env=_env(),
     )
-    try:
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and sweep.poll() is None:
-            if store.exists() and _done_tasks(store) >= 1:
-                break
-            time.sleep(0.2)
-        assert sweep.poll() is None, "the sweep ended before it could be stopped"
-        sweep.send_signal(signal.SIGTERM)
-        _out, err = sweep.communicate(timeout=60)
-    finally:
-        if sweep.poll() is None:
-            sweep.kill()
+    _out, err = stop_when(
+        sweep, lambda: store.exists() and _done_tasks(store) >= 1, signal.SIGTERM, "the sweep",
+        poll_s=0.2, end_s=60,
+    )  # fmt: skip
     # stopped, not killed: the main process ends (its workers too: communicate() sees their pipes close)
     assert sweep.returncode not in (0, -signal.SIGTERM), err
     kept = trials_of(store)
@@ -240,16 +232,7 @@ def _stop_at_the_first_checkpoint(args: tuple[str, ...], out: Path, checkpoint: 
         env=_env(),
         preexec_fn=interruptible,
     )
-    try:
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and tune.poll() is None and not checkpoint.exists():
-            time.sleep(0.01)
-        assert tune.poll() is None, "the GA ended before it could be stopped"
-        tune.send_signal(signal.SIGINT)
-        tune.communicate(timeout=120)
-    finally:
-        if tune.poll() is None:
-            tune.kill()
+    stop_when(tune, checkpoint.exists, signal.SIGINT, "the GA", poll_s=0.01)
     assert tune.returncode != 0 and not (out / "ga_cpfa.toml").exists()  # a stopped GA writes none
 
 

@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from llmforage.decisions.features import LAYOUT_ID, N_ACTIONS, N_FEATURES
 from llmforage.experiments.runner import run_trials
 from llmforage.policies.learned import LearnedPolicy, load_weights
 from llmforage.testing import check_config
-from needs import interruptible, need_module
+from needs import interruptible, need_module, stop_when
 
 need_module("sb3_contrib", "the rl extra (pip install 'llmforage[rl]')")
 need_module("llmforage.envs.vector", "the decision environment")
@@ -172,16 +171,7 @@ def test_a_stopped_learn_keeps_its_checkpoint_and_the_weights_so_far(tmp_path):
         preexec_fn=interruptible,
     )  # fmt: skip
     checkpoint = out / "checkpoint" / "weights.npz"
-    try:
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and learn.poll() is None and not checkpoint.exists():
-            time.sleep(0.05)
-        assert learn.poll() is None, "learn ended before it could be stopped"
-        learn.send_signal(signal.SIGINT)
-        _stdout, stderr = learn.communicate(timeout=120)
-    finally:
-        if learn.poll() is None:
-            learn.kill()
+    _stdout, stderr = stop_when(learn, checkpoint.exists, signal.SIGINT, "learn")
     assert learn.returncode == 130, stderr
     assert "training stopped after" in stderr
     net = load_weights(out / "weights.npz")
