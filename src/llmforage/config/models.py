@@ -12,7 +12,7 @@ import json
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 FOUR_PI = 4.0 * math.pi
 
@@ -22,8 +22,11 @@ class Frozen(BaseModel):
 
     def config_hash(self) -> str:
         """A stable 16-hex-digit hash of the canonical JSON form (sorted keys)."""
-        text = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        text = json.dumps(self._hashed(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def _hashed(self) -> dict:
+        return self.model_dump(mode="json")
 
 
 PARAM_NAMES: tuple[str, ...] = ("p_s", "p_r", "rho_u", "lambda_i", "lambda_sf", "lambda_lp", "lambda_d")
@@ -228,6 +231,9 @@ class ResourceConfig(Frozen):
         0.05, ge=0.0, le=5.0, description="extra distance beyond the nest radius, m"
     )
     max_tries: int = Field(10_000, ge=1, le=10_000_000, description="rejection-sampling tries per cluster")
+    clusters: int = Field(
+        4, ge=1, le=100_000, description="clusters of the clustered distribution (CPFA-ARGoS 4, MPFA 6)"
+    )
 
 
 #: Seeds (a run's base seed, a trial's seed) stay within [0, MAX_SEED]: they are stored as 64-bit integers.
@@ -268,6 +274,14 @@ class TrialConfig(Frozen):
         "nest centre) or edge (CHOICE for swarms: each robot starts on its first edge target)",
     )
 
+    goal_fraction: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="record when the deposits first reach ceil(this x the items) (the MPFA's stop rule: "
+        "0.88, 338 of 384); the trial still runs its duration",
+    )
+
     @field_validator("tick")
     @classmethod
     def _tick_divides_check(cls, tick: float) -> float:
@@ -280,6 +294,134 @@ class TrialConfig(Frozen):
 class PheromoneConfig(Frozen):
     capacity: int = Field(256, ge=1, le=100_000, description="pheromones kept per trial; weakest dropped")
     threshold: float = Field(0.001, gt=0.0, lt=1.0, description="a pheromone is removed at weight <= this")
+
+
+NEST_LAYOUTS = ("centre", "quadrants", "grid", "custom")
+
+
+class DepotConfig(Frozen):
+    """How a dynamic depot moves (docs/mpfa.md, "Dynamic depots"); defaults = Dynamic_MPFA's constants."""
+
+    speed: float = Field(
+        0.032, gt=0.0, le=1.0, description="m/s a depot moves towards its target (MPFA: 1 mm per 1/32 s tick)"
+    )
+    pullback: float = Field(
+        0.25, ge=0.0, le=5.0, description="m the centroid target is pulled back towards the depot"
+    )
+    clearance: float = Field(
+        0.5,
+        ge=0.0,
+        le=5.0,
+        description="m: a waypoint or site this close pushes the target one more pullback",
+    )
+    idle_minutes: int = Field(
+        2, ge=1, le=100_000, description="whole minutes without a visit before a depot drifts"
+    )
+    drift: float = Field(
+        1.25, ge=0.0, le=100.0, description="m, half-width per axis of an idle depot's drift"
+    )
+    drift_margin: float = Field(
+        0.5, ge=0.0, le=100.0, description="m a drift target stays inside the forage range"
+    )
+
+
+class NestConfig(Frozen):
+    """The nests (docs/mpfa.md, "Nests"): one central nest (the CPFA), or several (the MPFA), static or
+    dynamic depots.  A robot serves the nest nearest to it when it picks an item up or gives up."""
+
+    count: int = Field(1, ge=1, le=10_000, description="number of nests")
+    layout: Literal["centre", "quadrants", "grid", "custom"] = Field(
+        "centre",
+        description="centre (one nest at the origin), quadrants (four at (+-L/4, +-L/4)), grid (a k x k grid "
+        "of the arena's cells' centres, count = k^2) or custom (positions)",
+    )
+    positions: tuple[tuple[float, float], ...] = Field(
+        (), description="(x, y) of each nest, m (layout = custom)"
+    )
+    arrival_factor: float = Field(
+        1.0, gt=0.0, le=10.0, description="a returning robot has arrived within this x nest radius (MPFA: 2)"
+    )
+    start: Literal["grid", "box"] = Field(
+        "grid",
+        description="robots split evenly over the nests in turn; grid: each nest's share on the preset's "
+        "start grid around it; box: uniform in a start_box square around it, facing anywhere (MPFA)",
+    )
+    start_box: float = Field(1.0, gt=0.0, le=100.0, description="side of each nest's start box, m")
+    dynamic: bool = Field(False, description="depots move towards their robots' finds (dynamic MPFA)")
+    depot: DepotConfig = DepotConfig()
+
+    @model_validator(mode="after")
+    def _count_matches(self) -> NestConfig:
+        if self.layout == "centre" and self.count != 1:
+            raise ValueError(
+                "nests.count: layout 'centre' has exactly 1 nest (use quadrants, grid or custom)"
+            )
+        if self.layout == "quadrants" and self.count != 4:
+            raise ValueError("nests.count: layout 'quadrants' has exactly 4 nests")
+        if self.layout == "grid" and math.isqrt(self.count) ** 2 != self.count:
+            raise ValueError(
+                f"nests.count: layout 'grid' needs a square count (1, 4, 9, ...), got {self.count}"
+            )
+        if self.layout == "custom":
+            if len(self.positions) != self.count:
+                raise ValueError(
+                    f"nests.positions: layout 'custom' needs nests.count = {self.count} positions, "
+                    f"got {len(self.positions)}"
+                )
+        elif self.positions:
+            raise ValueError("nests.positions: only for layout = 'custom'")
+        return self
+
+    def centres(self, arena_size: float) -> list[tuple[float, float]]:
+        """Each nest's (x, y), in nest order."""
+        if self.layout == "centre":
+            return [(0.0, 0.0)]
+        if self.layout == "quadrants":
+            q = arena_size / 4.0
+            # Dynamic_MPFA's order: (+,+), (+,-), (-,+), (-,-)
+            return [(q, q), (q, -q), (-q, q), (-q, -q)]
+        if self.layout == "grid":
+            k = math.isqrt(self.count)
+            cell = arena_size / k
+            return [(-arena_size / 2 + (i + 0.5) * cell, -arena_size / 2 + (j + 0.5) * cell)
+                    for j in range(k) for i in range(k)]  # fmt: skip
+        return [(float(x), float(y)) for x, y in self.positions]
+
+
+class MechanicsConfig(Frozen):
+    """Where the reference controller of the MPFA's code differs from CPFA-ARGoS (docs/mpfa.md, "The MPFA
+    controller"); defaults = CPFA-ARGoS."""
+
+    control_rate: float | None = Field(
+        None,
+        ge=1.0,
+        le=1000.0,
+        description="reference controller's rate, Hz (default: the preset's; MPFA 32)",
+    )
+    switch_period: float = Field(
+        0.5, ge=0.5, le=3600.0, description="s between p_s tests, on the trial's clock (MPFA: 5)"
+    )
+    give_up_period: float = Field(
+        0.5, ge=0.5, le=3600.0, description="s between p_r tests, on the trial's clock (MPFA: 5)"
+    )
+    informed_turn: Literal["cpfa-argos", "mpfa"] = Field(
+        "cpfa-argos",
+        description="informed search turn: cpfa-argos N(0, omega + (4 pi - omega) e^(-lambda_i t)); mpfa "
+        "r + (2 pi - r) e^(-lambda_i t) with r ~ N(0, omega), a spiral",
+    )
+    avoidance: Literal["cpfa-argos", "mpfa"] = Field(
+        "cpfa-argos",
+        description="avoidance turn: cpfa-argos away by 37.5 deg + the bearing; mpfa right by the bearing, "
+        "then up to 1 s in which turns drive forward instead",
+    )
+
+    @field_validator("switch_period", "give_up_period")
+    @classmethod
+    def _whole_checks(cls, period: float) -> float:
+        ratio = period / 0.5
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError("must be a whole number of 0.5 s checks (0.5, 1, 5, ...)")
+        return period
 
 
 class SimConfig(Frozen):
@@ -300,10 +442,60 @@ class SimConfig(Frozen):
     trial: TrialConfig = TrialConfig()
     decisions: DecisionConfig = DecisionConfig()
     pheromones: PheromoneConfig = PheromoneConfig()
+    nests: NestConfig = NestConfig()
+    mechanics: MechanicsConfig = MechanicsConfig()
+
+    @model_validator(mode="after")
+    def _nests_fit(self) -> SimConfig:
+        preset = self.preset
+        half = self.arena.size / 2.0
+        clearance = self.arena.wall_clearance
+        forage = half - preset.radius - (preset.forage_clearance if clearance is None else clearance)
+        centres = self.nests.centres(self.arena.size)
+        for k, (x, y) in enumerate(centres):
+            if abs(x) > forage or abs(y) > forage:
+                raise ValueError(
+                    f"nests.positions: nest {k} at ({x:g}, {y:g}) is outside the forage range "
+                    f"[-{forage:g}, {forage:g}] m of a {self.arena.size:g} m arena"
+                )
+        gap = 2.0 * preset.nest_radius
+        if len(centres) > 1:
+            import numpy as np
+
+            pts = np.asarray(centres)
+            d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
+            np.fill_diagonal(d2, np.inf)
+            i, j = np.unravel_index(int(np.argmin(d2)), d2.shape)
+            if d2[i, j] < gap * gap:
+                raise ValueError(
+                    f"nests.positions: nests {min(i, j)} and {max(i, j)} overlap (centres "
+                    f"{math.sqrt(d2[i, j]):.3g} m apart; at least 2 x nest radius = {gap:g} m)"
+                )
+        if self.nests.dynamic:
+            room = forage - self.nests.depot.drift_margin
+            if room <= 0.0:
+                raise ValueError(
+                    f"nests.depot.drift_margin: {self.nests.depot.drift_margin:g} m leaves no room for "
+                    f"depots inside the forage range [-{forage:g}, {forage:g}] m"
+                )
+        return self
 
     @property
     def preset(self) -> RobotPreset:
         return ROBOT_PRESETS[self.robot]
+
+    def _hashed(self) -> dict:
+        # Sections added after results were stored hash only when they differ from their defaults, so a
+        # configuration that does not use them keeps the hash it always had.
+        data = self.model_dump(mode="json")
+        for name in ("nests", "mechanics"):
+            if getattr(self, name) == type(self).model_fields[name].default:
+                data.pop(name)
+        if self.resources.clusters == 4:
+            data["resources"].pop("clusters")
+        if self.trial.goal_fraction is None:
+            data["trial"].pop("goal_fraction")
+        return data
 
     def with_starvation(self, starvation: bool) -> SimConfig:
         """This configuration with the starvation event on (LLM-Foraging's three decision points, p_r off)

@@ -25,16 +25,19 @@ from llmforage.engine.cpfa_logic import (
     request,
     take_item,
 )
+from llmforage.engine.depots import follow_home
 from llmforage.engine.items import near
 from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.physics import resolve_contact
 from llmforage.engine.rng import normal, uniform, wrap
 from llmforage.engine.state import (
     DEPARTING,
+    ENTRY_NONE,
     EV_STARVATION,
     REQ_NONE,
     RETURNING,
     SEARCHING,
+    TRIP_SITE,
     TWO_PI,
     WAITING,
     WHEEL_FORWARD,
@@ -91,10 +94,10 @@ def _occupied(rb, n, r, x, y, occ2):
 
 
 @njit(inline="always", cache=True)
-def _arrivals(rb, rng, tr, c, pher, b, t, ev, ev_n, log):
+def _arrivals(rb, rng, tr, c, pher, nests, b, t, ev, ev_n, log):
     n = tr.n_robots
     tol2 = c.tol * c.tol
-    nest2 = c.nest_r * c.nest_r
+    nest2 = c.arrive_r2
     safety2 = c.safety * c.safety
     occ2 = (2.0 * c.radius + c.tol) ** 2
     for r in range(n):
@@ -105,15 +108,24 @@ def _arrivals(rb, rng, tr, c, pher, b, t, ev, ev_n, log):
             d2 = dx * dx + dy * dy
             if d2 <= tol2 or (d2 < safety2 and _occupied(rb, n, r, rob.tx, rob.ty, occ2)):
                 if rob.informed == 1:
+                    if rob.trip_type == TRIP_SITE:
+                        rob.entry = ENTRY_NONE  # the site is reached: its entry leaves the fidelity table
                     _start_search(rob, c, 1, t, b, r, ev, ev_n, log)
                 else:
                     random_edge_target(rob, rng, tr, b, r, t)
-        elif rob.state == RETURNING and rob.x * rob.x + rob.y * rob.y <= nest2:
-            nest_arrival(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+        elif rob.state == RETURNING:
+            if c.dynamic == 1:
+                follow_home(rob, nests, b, c)
+                rob.tx = rob.hx
+                rob.ty = rob.hy
+            hx = rob.x - rob.hx
+            hy = rob.y - rob.hy
+            if hx * hx + hy * hy <= nest2:
+                nest_arrival(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log)
 
 
 @njit(inline="always", cache=True)
-def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check, ev, ev_n, log):
+def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, nests, b, r, t, check, ev, ev_n, log):
     if not check:
         return
     if rob.state == DEPARTING:
@@ -125,10 +137,12 @@ def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check,
         if item >= 0:
             ialive[b, item] = 0
             around, _n, _f = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.dens_r, True)
-            take_item(rob, tr, b, r, item, 1 + around, items[b, item, 0], items[b, item, 1], t, ev, ev_n, log)
+            ix = items[b, item, 0]
+            iy = items[b, item, 1]
+            take_item(rob, nests, tr, b, r, item, 1 + around, ix, iy, t, ev, ev_n, log)
             rob.state = RETURNING
-            rob.tx = 0.0
-            rob.ty = 0.0
+            rob.tx = rob.hx
+            rob.ty = rob.hy
             return
         if c.starvation == 1:
             if rob.search_el >= rob.next_starve - 1e-9:
@@ -136,7 +150,7 @@ def _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check,
                 request(rob, rng, tr, b, r, EV_STARVATION, t, ev, ev_n, log)
                 return
         elif uniform(rng, b, r) < tr.p_r:
-            give_up(rob, tr, c, b, r, t, 0.0, ev, ev_n, log)
+            give_up(rob, nests, tr, c, b, r, t, 0.0, ev, ev_n, log)
             return
         _search_step(rob, rng, tr, c, b, r)
 
@@ -149,18 +163,20 @@ def logic(batch, b, t, check):
     rb = batch.robots[b]
     tr = batch.trials[b]
     c = batch.consts[0]
-    rng, pher, log = batch.rng, batch.pher, batch.log
+    rng, pher, nests, log = batch.rng, batch.pher, batch.nests, batch.log
     items, ialive, cstart, citems = batch.items, batch.ialive, batch.cstart, batch.citems
     ev, ev_n = batch.ev, batch.ev_n
-    _arrivals(rb, rng, tr, c, pher, b, t, ev, ev_n, log)
+    _arrivals(rb, rng, tr, c, pher, nests, b, t, ev, ev_n, log)
     for r in range(tr.n_robots):
         rob = rb[r]
+        if c.dynamic == 1:
+            follow_home(rob, nests, b, c)
         nest_bookkeeping(rob, c, t, c.dt)
         if rob.state == WAITING:
             if rob.req == REQ_NONE and t >= rob.wait_until - 1e-9:
-                execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+                execute_action(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log)
             continue
-        _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, b, r, t, check, ev, ev_n, log)
+        _robot_logic(rob, rng, tr, c, items, ialive, cstart, citems, nests, b, r, t, check, ev, ev_n, log)
 
 
 @njit(inline="always", cache=True)

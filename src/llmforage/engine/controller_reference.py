@@ -19,6 +19,12 @@ Per engine tick, for every robot, before it moves:
   next trip, with no stop: the segment towards the centre is not cancelled, so the robot drives on.
 - SURVEYING runs inside the movement layer (engine.motion_reference.survey_instant).
 
+With several nests (docs/mpfa.md) "the nest" is the one the robot serves (engine.depots); with dynamic
+depots every robot reads its depot's position each tick and a returning one re-aims at it.  The MPFA code's
+mechanics (config.MechanicsConfig, docs/mpfa.md, "The MPFA controller") test p_s and p_r only every
+``switch_every`` / ``giveup_every`` ticks of the trial's clock and turn informed steps by the spiral
+r + (2 pi - r) e^(-lambda_i t), r ~ N(0, omega).
+
 The logic of a trial (logic, logic_parallel) takes the batch's arrays as one state.Batch and trial b.
 """
 
@@ -36,17 +42,21 @@ from llmforage.engine.cpfa_logic import (
     request,
     take_item,
 )
+from llmforage.engine.depots import follow_home
 from llmforage.engine.items import near
 from llmforage.engine.jit import NO_REFS, njit, prange
 from llmforage.engine.motion_reference import SEARCH_REACHED_SQ, TARGET_TOL, set_target, stop
 from llmforage.engine.rng import normal, peek_uniform, uniform
 from llmforage.engine.state import (
     DEPARTING,
+    ENTRY_NONE,
     EV_STARVATION,
     REQ_NONE,
     RETURNING,
+    RULE_MPFA,
     SEARCHING,
     SURVEYING,
+    TRIP_SITE,
     TWO_PI,
     WAITING,
 )
@@ -77,9 +87,15 @@ def uninformed_step(rob, rng, tr, c, b, r):
 @njit(inline="always", cache=True)
 def informed_step(rob, rng, tr, c, b, r):
     omega = tr.rho_u
-    sigma = omega + (2.0 * TWO_PI - omega) * math.exp(-tr.lambda_i * rob.steps)
+    decay = math.exp(-tr.lambda_i * rob.steps)
     rob.steps += 1
     rob.steps_search[1] += 1
+    if c.informed_rule == RULE_MPFA:
+        # the MPFA code's GetExponentialDecay(r, t): a turn sweeping from 0 through +-pi back towards r
+        rand = omega * normal(rng, b, r)
+        _step(rob, tr, c, _bound(rand + (TWO_PI - rand) * decay))
+        return
+    sigma = omega + (2.0 * TWO_PI - omega) * decay
     _step(rob, tr, c, _bound(sigma * normal(rng, b, r)))
 
 
@@ -99,7 +115,7 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
     deferred ones run in index order (logic_parallel), with the result of all in index order.  The one
     shared thing a quiet robot reads is ``ialive``, when its pickup query finds nothing: items only
     disappear within a tick, so the robots before it in index order could not have made it find one."""
-    rng, pher, log = batch.rng, batch.pher, batch.log
+    rng, pher, nests, log = batch.rng, batch.pher, batch.nests, batch.log
     items, ialive, cstart, citems = batch.items, batch.ialive, batch.cstart, batch.citems
     ev, ev_n = batch.ev, batch.ev_n
     rob = rb[r]
@@ -108,15 +124,17 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
         if rob.req == REQ_NONE and t >= rob.wait_until - 1e-9:
             if quiet_only:
                 return True  # the action logs, may read pheromones and count an infeasible one
-            execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+            execute_action(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log)
         return False
+    tick = int(t / c.dt + 0.5)
     if state == DEPARTING:
         dx = rob.tx - rob.x
         dy = rob.ty - rob.y
         dist = math.sqrt(dx * dx + dy * dy)
         if rob.informed == 0:
             if check:
-                away = not (rob.tx == 0.0 and rob.ty == 0.0)
+                # p_s is off while the robot still heads for its nest at start-up
+                away = not (rob.tx == rob.hx and rob.ty == rob.hy) and tick % c.switch_every == 0
                 if quiet_only and log and away and peek_uniform(rng, b, r) < tr.p_s:
                     return True  # begin_search logs
                 if away and uniform(rng, b, r) < tr.p_s:
@@ -128,6 +146,8 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
         elif dist < TARGET_TOL:
             if quiet_only and log:
                 return True  # begin_search logs
+            if rob.trip_type == TRIP_SITE:
+                rob.entry = ENTRY_NONE  # the site is reached: its entry leaves the nest's fidelity table
             begin_search(rob, c, 1, t, b, r, ev, ev_n, log)
     elif state == SEARCHING:
         if not check:
@@ -138,10 +158,10 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
                 return True  # a pickup: the items, the trial's count, the log
             ialive[b, item] = 0
             around, _n, _f = near(items, ialive, cstart, citems, tr, b, rob.x, rob.y, c.dens_r, False)
-            take_item(rob, tr, b, r, item, 1 + around, rob.x, rob.y, t, ev, ev_n, log)
+            take_item(rob, nests, tr, b, r, item, 1 + around, rob.x, rob.y, t, ev, ev_n, log)
             rob.state = SURVEYING
             rob.survey_n = 0
-            set_target(rob, tr, c, 0.0, 0.0)
+            set_target(rob, tr, c, rob.hx, rob.hy)
             return False
         if c.starvation == 1:
             if rob.search_el >= rob.next_starve - 1e-9:
@@ -154,25 +174,38 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
         dy = rob.ty - rob.y
         d2 = dx * dx + dy * dy
         if d2 < SEARCH_REACHED_SQ:
-            if quiet_only and log and c.starvation == 0 and peek_uniform(rng, b, r) < tr.p_r:
+            test = c.starvation == 0 and tick % c.giveup_every == 0
+            if quiet_only and log and test and peek_uniform(rng, b, r) < tr.p_r:
                 return True  # give_up logs
-            if c.starvation == 0 and uniform(rng, b, r) < tr.p_r:
-                give_up(rob, tr, c, b, r, t, 0.0, ev, ev_n, log)
+            if test and uniform(rng, b, r) < tr.p_r:
+                give_up(rob, nests, tr, c, b, r, t, 0.0, ev, ev_n, log)
                 return False
             if rob.informed == 0:
                 uninformed_step(rob, rng, tr, c, b, r)
             elif d2 < TARGET_TOL * TARGET_TOL:
                 informed_step(rob, rng, tr, c, b, r)
     elif state == RETURNING:
-        if rob.x * rob.x + rob.y * rob.y < c.nest_r * c.nest_r:
+        hx = rob.x - rob.hx
+        hy = rob.y - rob.hy
+        if hx * hx + hy * hy < c.arrive_r2:
             if quiet_only:
                 return True  # a deposit, a pheromone, a decision request
-            nest_arrival(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log)
+            nest_arrival(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log)
     return False
 
 
 @njit(inline="always", cache=True)
+def _home(batch, rob, tr, c, b):
+    # With dynamic depots a robot reads where its depot is now; a returning one re-aims at it.
+    if c.dynamic == 1:
+        follow_home(rob, batch.nests, b, c)
+        if rob.state == RETURNING:
+            set_target(rob, tr, c, rob.hx, rob.hy)
+
+
+@njit(inline="always", cache=True)
 def robot_logic(batch, rb, tr, c, b, r, t, check):
+    _home(batch, rb[r], tr, c, b)
     nest_bookkeeping(rb[r], c, t, c.dt)
     decide(batch, rb, tr, c, b, r, t, check, False)
 
@@ -195,8 +228,9 @@ def _quiet_apart(batch, b, r, t, check):
     # for the parallel loop to call, not inlined: see engine.bodies._advance_apart.
     rb = batch.robots[b]
     c = batch.consts[0]
-    nest_bookkeeping(rb[r], c, t, c.dt)
     tr = batch.trials[b]
+    _home(batch, rb[r], tr, c, b)
+    nest_bookkeeping(rb[r], c, t, c.dt)
     return decide(batch, rb, tr, c, b, r, t, check, True)
 
 

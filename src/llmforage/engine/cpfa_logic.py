@@ -1,5 +1,7 @@
 """CPFA logic shared by both controllers (docs/cpfa.md, "State machine", "Pickup", "Pheromones",
-"Next trip"; docs/llm-foraging.md, "Three decision points" for decision requests and actions).
+"Next trip"; docs/llm-foraging.md, "Three decision points" for decision requests and actions; docs/mpfa.md,
+"Which nest a robot serves" for several nests: a robot returns to, deposits at and reads the nest it
+serves, engine.depots).
 
 Random search locations, picking an item up, giving up, the nest arrival (deposit, pheromone laying, the
 decision request), carrying out an action (apply_actions: a policy's answers into a state.Batch), the event
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from llmforage.engine.depots import credit_arrival, serve_nearest
 from llmforage.engine.jit import NO_REFS, njit
 from llmforage.engine.motion_reference import set_target
 from llmforage.engine.pheromones import is_active, lay, roulette
@@ -29,6 +32,9 @@ from llmforage.engine.state import (
     COL_TIME,
     CONTINUOUS,
     DEPARTING,
+    ENTRY_DENSITY,
+    ENTRY_NONE,
+    ENTRY_SITE,
     EV_ARRIVAL,
     EV_POST_DEPOSIT,
     LOG_ACTION,
@@ -118,9 +124,12 @@ def begin_search(rob, c, informed, t, b, r, ev, ev_n, log):
 
 
 @njit(inline="always", cache=True)
-def take_item(rob, tr, b, r, item, density, site_x, site_y, t, ev, ev_n, log):
-    """Robot r has picked item ``item`` up (the caller marked it gone): density c, the fidelity flag f
-    and the remembered site l_f are set."""
+def take_item(rob, nests, tr, b, r, item, density, site_x, site_y, t, ev, ev_n, log):
+    """Robot r has picked item ``item`` up (the caller marked it gone): it serves the nearest nest from now
+    on, density c, the fidelity flag f and the remembered site l_f are set (its entry in that nest's
+    fidelity table)."""
+    serve_nearest(rob, nests, tr, b)
+    rob.entry = ENTRY_DENSITY
     tr.left -= 1
     rob.density = density
     rob.carrying = 1
@@ -133,7 +142,9 @@ def take_item(rob, tr, b, r, item, density, site_x, site_y, t, ev, ev_n, log):
     rob.trip_food = 1
     rob.pickups += 1
     rob.density_sum += density
-    rob.pickup_dist_sum += math.sqrt(rob.x * rob.x + rob.y * rob.y)
+    hx = rob.x - rob.hx
+    hy = rob.y - rob.hy
+    rob.pickup_dist_sum += math.sqrt(hx * hx + hy * hy)
     if rob.first_pickup_t == NEVER:
         rob.first_pickup_t = t
     if log:
@@ -141,16 +152,19 @@ def take_item(rob, tr, b, r, item, density, site_x, site_y, t, ev, ev_n, log):
 
 
 @njit(inline="always", cache=True)
-def give_up(rob, tr, c, b, r, t, by_decision, ev, ev_n, log):
-    """Back to the nest empty-handed; giving up clears the fidelity flag (l_f itself is kept, a CHOICE)."""
+def give_up(rob, nests, tr, c, b, r, t, by_decision, ev, ev_n, log):
+    """Back to the nearest nest empty-handed; giving up clears the fidelity flag (l_f itself is kept, a
+    CHOICE) and the robot's entry in its nest's fidelity table."""
     rob.state = RETURNING
     rob.fidelity = 0
     rob.give_ups += 1
+    serve_nearest(rob, nests, tr, b)
+    rob.entry = ENTRY_NONE
     if c.controller == REFERENCE:
-        set_target(rob, tr, c, 0.0, 0.0)
+        set_target(rob, tr, c, rob.hx, rob.hy)
     else:
-        rob.tx = 0.0
-        rob.ty = 0.0
+        rob.tx = rob.hx
+        rob.ty = rob.hy
     if log:
         log_event(ev, ev_n, b, t, r, LOG_GIVE_UP, by_decision, rob.x, rob.y, 0.0)
 
@@ -186,22 +200,29 @@ def _end_trip(rob):
 
 
 @njit(inline="always", cache=True)
-def nest_arrival(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
-    """Inside the nest: deposit what is carried, maybe lay a pheromone at l_f, then ask for the next trip."""
+def nest_arrival(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log):
+    """Inside the nest it serves: deposit what is carried, maybe lay a pheromone at l_f on that nest's list,
+    then ask for the next trip."""
     _end_trip(rob)
     rob.dwell_since = t
     event = EV_ARRIVAL
+    credit_arrival(rob, nests, tr, c, b, t, rob.carrying == 1)
     if rob.carrying == 1:
         rob.carrying = 0
         rob.deposits += 1
         tr.deposited += 1
+        if tr.deposited == tr.goal:
+            tr.goal_t = t
         event = EV_POST_DEPOSIT
         if log:
             log_event(ev, ev_n, b, t, r, LOG_DEPOSIT, float(tr.deposited), rob.x, rob.y, 0.0)
         if rob.fidelity == 1 and poisson_cdf(rob.density, tr.lambda_lp) > uniform(rng, b, r):
-            stamp = lay(pher, tr, c, b, rob.site_x, rob.site_y, t)
+            # Dynamic_MPFA drops the depositor's density entry once its find is on the list
+            if rob.entry == ENTRY_DENSITY:
+                rob.entry = ENTRY_SITE
+            stamp = lay(pher, tr, c, b, rob.site_x, rob.site_y, t, rob.home, float(rob.density))
             if log:
-                log_event(ev, ev_n, b, t, r, LOG_PHEROMONE, rob.site_x, rob.site_y, stamp, 0.0)
+                log_event(ev, ev_n, b, t, r, LOG_PHEROMONE, rob.site_x, rob.site_y, stamp, float(rob.home))
     request(rob, rng, tr, b, r, event, t, ev, ev_n, log)
 
 
@@ -219,7 +240,7 @@ def _depart(rob, tr, c, x, y, informed, trip):
 
 
 @njit(cache=True)
-def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
+def execute_action(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log):
     """Carry out robot (b, r)'s pending action at time t (docs/llm-foraging.md; infeasible -> uninformed)."""
     a = rob.pend_act
     rob.pend_act = -1
@@ -233,7 +254,7 @@ def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
             rob.ty = rob.y
         return
     if a == A_RETURN:
-        give_up(rob, tr, c, b, r, t, 1.0, ev, ev_n, log)
+        give_up(rob, nests, tr, c, b, r, t, 1.0, ev, ev_n, log)
         return
     rob.state = DEPARTING
     rob.starve_n = 0
@@ -245,8 +266,8 @@ def execute_action(rob, rng, tr, c, pher, b, r, t, ev, ev_n, log):
     elif a == A_PHER:
         k = rob.pend_pher
         if k < 0:
-            k = roulette(pher, tr, c, b, t, rob.u[2])
-        if is_active(pher, tr, c, b, k, t):
+            k = roulette(pher, tr, c, b, t, rob.u[2], rob.home)
+        if is_active(pher, tr, c, b, k, t) and pher[b, k].nest == rob.home:
             _depart(rob, tr, c, pher[b, k].x, pher[b, k].y, 1, TRIP_PHER)
             return
         tr.infeasible += 1
@@ -270,14 +291,17 @@ def apply_actions(batch, rows, robot_idx, actions, slots, release, now, execute_
         rob.rel_known = 0
         rob.wait_until = release[k]
         if execute_due and release[k] <= now[k] + 1e-9:
-            execute_action(rob, batch.rng, batch.trials[b], c, batch.pher, b, r, now[k], batch.ev, batch.ev_n,
-                           batch.log)  # fmt: skip
+            execute_action(rob, batch.rng, batch.trials[b], c, batch.pher, batch.nests, b, r, now[k],
+                           batch.ev, batch.ev_n, batch.log)  # fmt: skip
 
 
 @njit(inline="always", cache=True)
 def nest_bookkeeping(rob, c, t, dt):
-    """Per tick: time in the nest zone, the first exit from it, and the dwell after each arrival."""
-    inside = rob.x * rob.x + rob.y * rob.y < c.nest_r * c.nest_r
+    """Per tick: time in the zone of the nest it serves, the first exit from it, and the dwell after each
+    arrival."""
+    hx = rob.x - rob.hx
+    hy = rob.y - rob.hy
+    inside = hx * hx + hy * hy < c.nest_r * c.nest_r
     if inside:
         rob.t_in_nest += dt
     else:

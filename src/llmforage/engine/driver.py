@@ -13,7 +13,8 @@ One engine tick of trial b at time t = tick * dt:
 
 The nest measures (engine.nest) are counted here, in the trial's serial code around the logic and the
 bodies' tick: the deposits of step 1, and the queue, the robot-time and the avoidance by distance from the
-nest of step 3.
+nest of step 3.  Dynamic depots (engine.depots) move before step 1 and take their new targets right after
+it, in the same serial code.
 
 Every kernel here takes the batch's arrays as one state.Batch (engine.sim.Simulation makes it), and the
 per-call choices (the stop ticks, whether to stop on requests, ``intra``) beside it.
@@ -35,7 +36,9 @@ import numpy as np
 from llmforage.engine import controller_continuous, controller_reference
 from llmforage.engine.bodies import NEIGHBOUR_ROOM, make_scratch, tick_parallel, tick_serial, with_room
 from llmforage.engine.cpfa_logic import random_edge_target
+from llmforage.engine.depots import depot_targets, depots_tick, nearest_nest
 from llmforage.engine.jit import NO_REFS, njit, prange
+from llmforage.engine.motion_reference import end_tick_delays
 from llmforage.engine.nest import after_tick, before_tick, count_deposits
 from llmforage.engine.state import (
     CONTINUOUS,
@@ -43,6 +46,7 @@ from llmforage.engine.state import (
     NEVER,
     REFERENCE,
     REQ_OUT,
+    RULE_MPFA,
     TRIP_INITIAL,
     WAITING,
 )
@@ -55,18 +59,23 @@ Marks = namedtuple("Marks", "band trigger0 active0 deferred")
 
 @njit(cache=True)
 def init_robots(batch):
-    """Start-up of ``batch`` (state.Batch): every robot DEPARTING, uninformed, on its initial trip.  The
-    reference controller heads for the origin first (p_s is off until its first edge target), unless the
-    trial starts on edge targets (trial.start = "edge", a CHOICE for swarms that would queue for the nest
-    centre); the continuous one for a random search location drawn from the robot's own stream."""
+    """Start-up of ``batch`` (state.Batch): every robot DEPARTING, uninformed, on its initial trip, serving
+    the nest nearest its start.  The reference controller heads for that nest first (p_s is off until its
+    first edge target), unless the trial starts on edge targets (trial.start = "edge", a CHOICE for swarms
+    that would queue for the nest centre); the continuous one for a random search location drawn from the robot's own stream."""
     robots = batch.robots
     rng = batch.rng
     trials = batch.trials
+    nests = batch.nests
     c = batch.consts[0]
     for b in range(robots.shape[0]):
         tr = trials[b]
+        tr.goal_t = NEVER
         for r in range(tr.n_robots):
             rob = robots[b, r]
+            rob.home = nearest_nest(nests, b, tr.n_nests, rob.x, rob.y)
+            rob.hx = nests[b, rob.home].x
+            rob.hy = nests[b, rob.home].y
             rob.state = DEPARTING
             rob.informed = 0
             rob.pend_act = -1
@@ -83,8 +92,8 @@ def init_robots(batch):
             for q in range(rob.c_with.shape[0]):
                 rob.c_with[q] = -1
             if c.controller == REFERENCE and tr.start_edge == 0:
-                rob.tx = 0.0
-                rob.ty = 0.0
+                rob.tx = rob.hx
+                rob.ty = rob.hy
             else:
                 random_edge_target(rob, rng, tr, b, r, 0.0)
 
@@ -103,6 +112,10 @@ def _record(batch, rb, tr, b, f):
             fr_int[f, b, r, 1] = rb[r].carrying
         fr_trial[f, b, 0] = tr.deposited
         fr_trial[f, b, 1] = tr.left
+        fr_nest = batch.fr_nest
+        for k in range(tr.n_nests):
+            fr_nest[f, b, k, 0] = batch.nests[b, k].x
+            fr_nest[f, b, k, 1] = batch.nests[b, k].y
 
 
 @njit(inline="always", cache=True)
@@ -149,12 +162,16 @@ def _logic(batch, b, i, stop_on_request, intra, deferred):
     before = tr.n_req
     deposited = tr.deposited
     check = i % c.check_every == 0
+    if c.dynamic == 1:
+        depots_tick(batch.nests, batch.nest_rng, tr, c, b, t)
     if c.controller == REFERENCE and intra:
         controller_reference.logic_parallel(batch, b, t, check, deferred)
     elif c.controller == REFERENCE:
         controller_reference.logic(batch, b, t, check)
     else:
         controller_continuous.logic(batch, b, t, check)
+    if tr.depot_due == 1:
+        depot_targets(batch.nests, batch.pher, rb, tr, c, b, t)
     tr.logic_done = 1
     count_deposits(batch.nest_dep, b, i, c, tr.deposited - deposited)
     return stop_on_request and tr.n_req > before
@@ -196,6 +213,8 @@ def _ticks(batch, stop_tick, stop_on_request, b, intra, scratch, marks, resume):
                 return need
         else:
             controller_continuous.move(rb, tr, c)
+        if c.avoid_rule == RULE_MPFA:
+            end_tick_delays(rb, tr.n_robots)
         after_tick(rb, tr, batch.nest_band, b, marks.band, marks.trigger0, marks.active0)
         tick[b] = i + 1
         tr.logic_done = 0

@@ -39,6 +39,7 @@ KERNEL_MODULES = (
     "rng.py",
     "items.py",
     "pheromones.py",
+    "depots.py",
     "counters.py",
     "physics.py",
     "neighbours.py",

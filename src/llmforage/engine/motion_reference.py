@@ -20,6 +20,11 @@ and turns away at once by 37.5 deg plus the obstacle's bearing, restarting every
 stays in the +-37.5 deg cone.  Proximity is sensed by a ring of 24 rays from the body edge, ``prox_range``
 long; only robots are obstacles (the ring and the bodies' contacts: engine.bodies).
 
+The MPFA code's avoidance (``avoid_rule``, docs/mpfa.md, "The MPFA controller") turns RIGHT by the
+obstacle's bearing (not at all at bearing 0) and, after every trigger, draws floor(U x controller rate)
+periods in which the wheels of any turn drive forward at full speed instead (the turn's time still passes),
+unless the reaction fires again in that period.
+
 SURVEYING (after every pickup) runs at every controller instant, as the reference's Surveying() does at
 every tick: it aims at the absolute headings 0, pi/2, pi, 3 pi/2, 2 pi in turn (the reference's 3.14/2
 steps) and counts each when within 0.1 rad, even mid-turn; the plan at an instant uses the target set
@@ -35,9 +40,10 @@ import numpy as np
 
 from llmforage.engine.counters import credit
 from llmforage.engine.jit import NO_REFS, njit
-from llmforage.engine.rng import wrap
+from llmforage.engine.rng import uniform_own, wrap
 from llmforage.engine.state import (
     RETURNING,
+    RULE_MPFA,
     SURVEYING,
     WHEEL_FORWARD,
     WHEEL_TURN,
@@ -130,6 +136,11 @@ def avoid(rob, c, bearing):
     if rob.avoiding == 0:
         rob.avoid_episodes += 1
     rob.avoiding = 1
+    if c.avoid_rule == RULE_MPFA:
+        start_turn(rob, c, -abs(bearing))
+        rob.trig = 1
+        rob.fwd_n = int(math.floor(uniform_own(rob) / c.q))
+        return
     if bearing <= 0.0:
         start_turn(rob, c, AVOID_CONE - bearing)
     else:
@@ -204,7 +215,7 @@ def survey_instant(rob, tr, c):
     if rob.survey_n >= SURVEY_HEADINGS:
         rob.state = RETURNING
         rob.survey_n = 0
-        set_target(rob, tr, c, 0.0, 0.0)
+        set_target(rob, tr, c, rob.hx, rob.hy)
         return
     rot = rob.survey_n * SURVEY_QUARTER
     set_target(rob, tr, c, rob.x + c.step * math.cos(rot), rob.y + c.step * math.sin(rot))
@@ -272,6 +283,9 @@ def _slice(rob, c, seconds, pcs, npc, i):
     if rob.phase == PH_TURN:
         kind = WHEEL_TURN
         rate = rob.rate
+        if rob.fwd_n > 0 and rob.trig == 0:  # the MPFA's collision delay: the turn drives forward
+            kind = WHEEL_FORWARD
+            rate = c.v
     elif rob.phase == PH_FORWARD:
         kind = WHEEL_FORWARD
         rate = rob.rate
@@ -288,6 +302,18 @@ def _slice(rob, c, seconds, pcs, npc, i):
         seconds -= late
     if seconds > 0.0:
         _follow(rob, kind, rate, seconds, pcs, npc, i)
+
+
+@njit(inline="always", cache=True)
+def end_tick_delays(rb, n):
+    """After a tick of the MPFA's avoidance: one period of every running collision delay has passed, except
+    for a robot whose reaction fired in it."""
+    for r in range(n):
+        rob = rb[r]
+        if rob.trig == 1:
+            rob.trig = 0
+        elif rob.fwd_n > 0:
+            rob.fwd_n -= 1
 
 
 @njit(**NO_REFS)

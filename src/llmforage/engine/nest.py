@@ -8,8 +8,9 @@ count or on the batch:
 
 - **throughput**: deposits, by the tick of the deposit, in bins of ``DEPOSIT_BIN_S`` (a deposit in the
   trial's very last logic, at t = duration, counts in the last bin);
-- **queue**: robots whose centre is within ``QUEUE_RADIUS_M`` of the nest centre (the origin) at the start
-  of each tick, i.e. in the frame the tick records; its sum per bin of ``QUEUE_BIN_S`` and its maximum;
+- **queue**: robots whose centre is within ``QUEUE_RADIUS_M`` of the centre of the nest they serve (the
+  origin with one nest; docs/mpfa.md for several) at the start of each tick, i.e. in the frame the tick
+  records; its sum per bin of ``QUEUE_BIN_S`` and its maximum;
 - **avoidance by distance**: per band of distance from the nest centre (``DISTANCE_BANDS``, the robot's
   start-of-tick position, where its proximity ring sensed), the robot-seconds spent there, the seconds in
   which the avoidance reaction was triggered there (``avoid_trigger_t``: the obstacle inside the +-37.5 deg
@@ -69,7 +70,9 @@ def before_tick(rb, tr, c, nest_queue, nest_band, b, i, band, trigger0, active0)
     queue = 0
     for r in range(tr.n_robots):
         rob = rb[r]
-        d2 = rob.x * rob.x + rob.y * rob.y
+        hx = rob.x - rob.hx
+        hy = rob.y - rob.hy
+        d2 = hx * hx + hy * hy
         if d2 < r2:
             queue += 1
         k = 0

@@ -1,7 +1,9 @@
-"""The pheromone list kept at the nest: laying, decay, roulette-wheel choice (docs/cpfa.md, "Pheromones").
+"""The pheromone list kept at the nest: laying, decay, roulette-wheel choice (docs/cpfa.md, "Pheromones";
+docs/mpfa.md, "Which nest a robot serves" for the per-nest lists).
 
-Each trial has a fixed-capacity list of waypoints (x, y, t).  Weights are evaluated lazily from the laying
-time, so decay costs nothing per tick:
+Each trial has a fixed-capacity list of waypoints (x, y, t), each on the list of one nest (``nest``, with
+the density count of its find, ``dens``): a robot lays on and reads only the list of the nest it serves.
+Weights are evaluated lazily from the laying time, so decay costs nothing per tick:
 
 - ``pher_clock = 0`` (continuous): w(t) = exp(-lambda_d (t - t_laid)).
 - ``pher_clock = 1`` (CPFA-ARGoS): a pheromone is stamped with the whole second it was laid in and keeps
@@ -38,13 +40,14 @@ def weight(p, now, lambda_d, clock):
 
 
 @njit(**NO_REFS)
-def roulette(pher, tr, c, b, now, u):
-    """The slot a CPFA roulette wheel picks with uniform u, in proportion to current weight (-1: none)."""
+def roulette(pher, tr, c, b, now, u, nest):
+    """The slot a CPFA roulette wheel over nest ``nest``'s list picks with uniform u, in proportion to current
+    weight (-1: none)."""
     total = 0.0
     n = pher.shape[1]
     for k in range(n):
         w = weight(pher[b, k], now, tr.lambda_d, c.pher_clock)
-        if w > c.pher_thresh:
+        if w > c.pher_thresh and pher[b, k].nest == nest:
             total += w
     if total <= 0.0:
         return -1
@@ -53,7 +56,7 @@ def roulette(pher, tr, c, b, now, u):
     last = -1
     for k in range(n):
         w = weight(pher[b, k], now, tr.lambda_d, c.pher_clock)
-        if w > c.pher_thresh:
+        if w > c.pher_thresh and pher[b, k].nest == nest:
             acc += w
             last = k
             if acc >= target:
@@ -67,8 +70,9 @@ def is_active(pher, tr, c, b, k, now):
 
 
 @njit(inline="always", cache=True)
-def lay(pher, tr, c, b, x, y, now):
-    """Lay a pheromone at (x, y); returns the stamp it decays from."""
+def lay(pher, tr, c, b, x, y, now, nest, dens):
+    """Lay a pheromone at (x, y) on nest ``nest``'s list, marking a find of density ``dens``; returns the
+    stamp it decays from."""
     n = pher.shape[1]
     slot = 0
     oldest = 1e300
@@ -88,13 +92,16 @@ def lay(pher, tr, c, b, x, y, now):
     pher[b, slot].y = y
     pher[b, slot].t = stamp
     pher[b, slot].t_laid = now
+    pher[b, slot].nest = nest
+    pher[b, slot].dens = dens
     tr.laid += 1
     return stamp
 
 
 @njit(**NO_REFS)
-def summary(pher, tr, c, b, now, x, y):
-    """(active count, nearest distance, strongest weight, strongest x, strongest y) seen at the nest."""
+def summary(pher, tr, c, b, now, x, y, nest):
+    """(active count, nearest distance, strongest weight, strongest x, strongest y) of nest ``nest``'s list,
+    seen from (x, y)."""
     count = 0
     nearest = np.inf
     strongest = 0.0
@@ -102,7 +109,7 @@ def summary(pher, tr, c, b, now, x, y):
     sy = np.nan
     for k in range(pher.shape[1]):
         w = weight(pher[b, k], now, tr.lambda_d, c.pher_clock)
-        if w > c.pher_thresh:
+        if w > c.pher_thresh and pher[b, k].nest == nest:
             count += 1
             nearest = min(nearest, math.hypot(pher[b, k].x - x, pher[b, k].y - y))
             if w > strongest:
@@ -115,8 +122,9 @@ def summary(pher, tr, c, b, now, x, y):
 
 
 @njit(cache=True)
-def request_fields(pher, trials, c, rows, times, xs, ys, u2):
-    """Per request: the pheromone summary its robot sees at the nest and its roulette-wheel pick."""
+def request_fields(pher, trials, c, rows, times, xs, ys, u2, homes):
+    """Per request: the pheromone summary its robot sees at its nest (``homes``) and its roulette-wheel
+    pick."""
     k = rows.shape[0]
     count = np.zeros(k, dtype=np.int64)
     nearest = np.empty(k)
@@ -126,13 +134,13 @@ def request_fields(pher, trials, c, rows, times, xs, ys, u2):
     pick = np.empty(k, dtype=np.int64)
     for q in range(k):
         b = rows[q]
-        n, d, s, x, y = summary(pher, trials[b], c, b, times[q], xs[q], ys[q])
+        n, d, s, x, y = summary(pher, trials[b], c, b, times[q], xs[q], ys[q], homes[q])
         count[q] = n
         nearest[q] = d
         strongest[q] = s
         sx[q] = x
         sy[q] = y
-        pick[q] = roulette(pher, trials[b], c, b, times[q], u2[q])
+        pick[q] = roulette(pher, trials[b], c, b, times[q], u2[q], homes[q])
     return count, nearest, strongest, sx, sy, pick
 
 

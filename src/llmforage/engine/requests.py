@@ -62,6 +62,19 @@ class DecisionBatch:
     seeds: np.ndarray  # int64, the trial's seed (for per-trial logs and LLM sampling seeds)
     t_q: float = 30.0  # starvation re-evaluation period, seconds
     check_period: float = 0.5  # CPFA decision cadence, seconds
+    # several nests (docs/mpfa.md): the nest the robot serves, where it is now, and how many the trial has;
+    # the pheromone fields above are that nest's list.  Left out: every robot serves nest 0 at the origin.
+    nest: np.ndarray = field(default=None)  # int64
+    nest_x: np.ndarray = field(default=None)  # float64, m
+    nest_y: np.ndarray = field(default=None)
+    n_nests: np.ndarray = field(default=None)  # int64, nests of the robot's trial
+
+    def __post_init__(self) -> None:
+        k = self.trial.shape[0]
+        for name, dtype, value in (("nest", np.int64, 0), ("nest_x", np.float64, 0.0),
+                                   ("nest_y", np.float64, 0.0), ("n_nests", np.int64, 1)):  # fmt: skip
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(k, value, dtype=dtype))
 
     def __len__(self) -> int:
         return int(self.trial.shape[0])

@@ -33,6 +33,19 @@ def uniform(rng, b, r):
 
 
 @njit(inline="always", cache=True)
+def uniform_own(rob):
+    """U[0, 1) from the splitmix64 stream a robot record carries (``arng``: draws made inside the bodies'
+    passes, which do not hold the batch's streams)."""
+    s = rob.arng + np.uint64(0x9E3779B97F4A7C15)
+    rob.arng = s
+    return _draw(s)
+
+
+#: ``arng`` starts at the robot's own stream state xor this (a far point of the same 2^64 cycle).
+OWN_STREAM_SALT = 0xD1B54A32D192ED03
+
+
+@njit(inline="always", cache=True)
 def peek_uniform(rng, b, r):
     """The U[0, 1) that the next ``uniform(rng, b, r)`` will return, without drawing it."""
     return _draw(rng[b, r] + np.uint64(0x9E3779B97F4A7C15))

@@ -32,8 +32,9 @@ from llmforage.engine.codes import Action, Event
 from llmforage.engine.cpfa_logic import apply_actions
 from llmforage.engine.pheromones import request_fields
 from llmforage.engine.requests import ALLOWED_TABLE, Actions, DecisionBatch
+from llmforage.engine.rng import OWN_STREAM_SALT
 from llmforage.engine.trajectory import Trajectory
-from llmforage.world.layout import Arena, LayoutError, place_resources, start_poses
+from llmforage.world.layout import Arena, LayoutError, nest_start_poses, place_resources, start_poses
 
 #: Batches at least this large step their trials in parallel (numba prange); smaller ones run serially,
 #: since a parallel call costs a thread-pool wake-up that a small batch does not repay.
@@ -55,20 +56,26 @@ def kernel_choice(n_trials: int, max_robots: int, threads: int, controller: str 
 
 @dataclass(frozen=True)
 class TrialSeeds:
-    """The per-trial seed and its SeedSequence children (layout, robots, llm, start poses)."""
+    """The per-trial seed and its SeedSequence children (layout, robots, llm, start poses, depots)."""
 
     seed: int
     layout: np.random.SeedSequence
     robots: np.random.SeedSequence
     llm: np.random.SeedSequence
     start: np.random.SeedSequence
+    depots: np.random.SeedSequence
 
     @classmethod
     def from_seed(cls, seed: int | None) -> TrialSeeds:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (2**63))
-        layout, robots, llm, start = np.random.SeedSequence(int(seed)).spawn(4)
-        return cls(seed=int(seed), layout=layout, robots=robots, llm=llm, start=start)
+        # spawn(5)'s first four children are spawn(4)'s: adding the depots' child changed no other stream
+        layout, robots, llm, start, depots = np.random.SeedSequence(int(seed)).spawn(5)
+        return cls(seed=int(seed), layout=layout, robots=robots, llm=llm, start=start, depots=depots)
+
+    def nest_states(self, n: int) -> np.ndarray:
+        """The initial state of each nest's random stream (a dynamic depot's drift)."""
+        return self.depots.generate_state(max(n, 1), np.uint64)[:n]
 
     def robot_states(self, n: int) -> np.ndarray:
         # Children built from explicit spawn keys, not robots.spawn(), which advances a counter and would
@@ -95,8 +102,11 @@ class TrialResult:
     infeasible: int
     requests: int
     deposits_by_robot: list[int] = field(default_factory=list)
-    #: throughput, queue and avoidance by distance from the nest (engine.nest.trial_nest)
+    #: throughput, queue and avoidance by distance from the nest (engine.nest.trial_nest), and per nest:
+    #: ``deposits_by_nest``, ``nest_positions`` (where each is at the end) and ``depot_moving_s``
     nest: dict = field(default_factory=dict)
+    #: when the trial's goal-th deposit was made (trial.goal; None: no goal, or not reached)
+    goal_time: float | None = None
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -107,9 +117,12 @@ def _check_batch(configs: list[SimConfig]) -> None:
         raise ValueError("Simulation needs at least one trial configuration")
     first = configs[0]
     for cfg in configs[1:]:
-        for name in ("robot", "controller", "contact", "decisions", "pheromones"):
+        for name in ("robot", "controller", "contact", "decisions", "pheromones", "mechanics"):
             if getattr(cfg, name) != getattr(first, name):
                 raise ValueError(f"all trials of a batch must share {name!r}")
+        for name in ("dynamic", "depot", "arrival_factor"):
+            if getattr(cfg.nests, name) != getattr(first.nests, name):
+                raise ValueError(f"all trials of a batch must share nests.{name}")
         if cfg.trial.tick != first.trial.tick or cfg.trial.duration != first.trial.duration:
             raise ValueError("all trials of a batch must share trial.tick and trial.duration")
 
@@ -150,6 +163,9 @@ class Simulation:
     nest_dep = _InBatch()
     nest_queue = _InBatch()
     nest_band = _InBatch()
+    nests = _InBatch()
+    nest_rng = _InBatch()
+    fr_nest = _InBatch()
 
     def __init__(
         self,
@@ -178,6 +194,16 @@ class Simulation:
         self.preset = first.preset
         self.controller = first.controller
         self.dt = float(first.trial.tick)
+        control = (
+            first.preset.control_period
+            if first.mechanics.control_rate is None
+            else 1.0 / first.mechanics.control_rate
+        )
+        if first.mechanics.avoidance == "mpfa" and abs(control - self.dt) > 1e-9:
+            raise ValueError(
+                f"mechanics.avoidance = 'mpfa' counts its delay in controller periods: trial.tick must be "
+                f"the control period {control:g} s"
+            )
         self.check_every = int(round(0.5 / self.dt))
         self.n_ticks = int(round(first.trial.duration / self.dt))
         self.record_every = int(record_every)
@@ -225,6 +251,8 @@ class Simulation:
         nframes = self.n_ticks // self.record_every + 1 if self.record_every > 0 else 1
         shape = (nframes, nb, nr) if self.record_every > 0 else (1, 1, 1)
         c = consts[0]
+        self.nest_centres = [c_.nests.centres(c_.arena.size) for c_ in cfgs]
+        nn = max(len(n) for n in self.nest_centres)
         self.batch = S.Batch(
             robots=robots,
             rng=rng,
@@ -246,6 +274,9 @@ class Simulation:
             nest_dep=np.zeros((nb, N.series_bins(self.n_ticks, int(c["dep_bin"]))), dtype=np.int64),
             nest_queue=np.zeros((nb, N.series_bins(self.n_ticks, int(c["queue_bin"]))), dtype=np.int64),
             nest_band=np.zeros((nb, 3, N.N_BANDS)),
+            nests=np.zeros((nb, nn), dtype=S.NEST),
+            nest_rng=np.zeros((nb, nn), dtype=np.uint64),
+            fr_nest=np.zeros((shape[0], shape[1], nn if self.record_every > 0 else 1, 2), dtype=np.float32),
         )
         for b in range(nb):
             self._fill_trial(b, None if given_poses is None else given_poses[b])
@@ -276,22 +307,36 @@ class Simulation:
         tr["start_edge"] = int(cfg.trial.start == "edge")
         for name, value in zip(S.PARAM_FIELDS, cfg.params.as_array(), strict=True):
             tr[name] = value
+        centres = np.asarray(self.nest_centres[b], dtype=np.float64)
+        nn = len(centres)
+        tr["n_nests"] = nn
+        tr["goal"] = 0 if cfg.trial.goal_fraction is None else math.ceil(cfg.trial.goal_fraction * n - 1e-9)
+        tr["goal_t"] = S.NEVER
+        nests = self.nests[b]
+        for field_, col in (("x", 0), ("y", 1), ("tx", 0), ("ty", 1)):
+            nests[field_][:nn] = centres[:, col]
+        self.nest_rng[b, :nn] = seeds.nest_states(nn)
         cx = ((pts[:, 0] + half) / cell).astype(np.int64)
         cy = ((pts[:, 1] + half) / cell).astype(np.int64)
         cid = cx * ncx + cy
         self.citems[b, :n] = np.argsort(cid, kind="stable")
         self.cstart[b, 1:] = np.cumsum(np.bincount(cid, minlength=ncx * ncx))
         r = cfg.trial.robots
-        if given_poses is None:
+        central = nn == 1 and centres[0, 0] == 0.0 and centres[0, 1] == 0.0 and cfg.nests.start == "grid"
+        if given_poses is None and central:
             poses = start_poses(p, r, arena)
             jitter = cfg.trial.start_jitter
             poses += np.random.default_rng(seeds.start).uniform(-jitter, jitter, poses.shape)
+        elif given_poses is None:
+            poses = nest_start_poses(p, r, arena, cfg.nests, centres, np.random.default_rng(seeds.start),
+                                     cfg.trial.start_jitter)  # fmt: skip
         else:
             poses = _checked_poses(given_poses, r, b)
         robots["x"][b, :r] = poses[:, 0]
         robots["y"][b, :r] = poses[:, 1]
         robots["th"][b, :r] = poses[:, 2]
         self.rng[b, :r] = seeds.robot_states(r)
+        robots["arng"][b, :r] = self.rng[b, :r] ^ np.uint64(OWN_STREAM_SALT)
 
     def reset_trials(self, indices: np.ndarray | list[int], seeds: list[int | None]) -> None:
         """Put fresh trials into rows ``indices`` of this batch while the others go on: row ``indices[k]``
@@ -318,17 +363,20 @@ class Simulation:
         # every per-trial array back to what _build allocates
         for name in ("robots", "rng", "trials", "items", "ialive", "cstart", "citems", "tick", "ev", "ev_n"):
             getattr(self, name)[idx] = 0
-        for name in ("nest_dep", "nest_queue", "nest_band"):
+        for name in ("nest_dep", "nest_queue", "nest_band", "nests", "nest_rng"):
             getattr(self, name)[idx] = 0
         self.pher[idx] = _empty_pheromones(1)[0]
         if self.record_every > 0:
             self.fr_pose[:, idx] = 0
             self.fr_int[:, idx] = 0
             self.fr_trial[:, idx] = 0
+            self.fr_nest[:, idx] = 0
         for b in idx.tolist():
             self._fill_trial(b, None)
         # init_robots runs over every trial of the batch it gets: give it only the fresh rows
-        part = self.batch._replace(robots=self.robots[idx], rng=self.rng[idx], trials=self.trials[idx])
+        part = self.batch._replace(
+            robots=self.robots[idx], rng=self.rng[idx], trials=self.trials[idx], nests=self.nests[idx]
+        )
         driver.init_robots(part)
         self.robots[idx] = part.robots
         self.rng[idx] = part.rng
@@ -388,8 +436,9 @@ class Simulation:
         self.robots["req"][b, r] = S.REQ_OUT
         rows = self.robots[b, r]
         t = rows["req_t"]
+        homes = rows["home"].copy()
         count, nearest, strongest, sx, sy, pick = request_fields(
-            self.pher, self.trials, self.consts[0], b, t, rows["x"], rows["y"], rows["u"][:, 2].copy()
+            self.pher, self.trials, self.consts[0], b, t, rows["x"], rows["y"], rows["u"][:, 2].copy(), homes
         )
         pickup_t = rows["pickup_t"]
         has_site = rows["has_site"] == 1
@@ -423,6 +472,10 @@ class Simulation:
             seeds=self._seed_array[b],
             t_q=float(self.consts[0]["t_q"]),
             check_period=self.check_every * self.dt,
+            nest=homes,
+            nest_x=self.nests["x"][b, homes],
+            nest_y=self.nests["y"][b, homes],
+            n_nests=self.trials["n_nests"][b].astype(np.int64),
         )
 
     def expect(self, batch: DecisionBatch, latency: np.ndarray) -> None:
@@ -577,6 +630,7 @@ class Simulation:
                     requests=int(tr["n_req"]),
                     deposits_by_robot=[int(v) for v in self.robots["deposits"][b, :r]],
                     nest=self.nest(b),
+                    goal_time=float(tr["goal_t"]) if tr["goal"] > 0 and tr["goal_t"] >= 0 else None,
                 )
             )
         return out
@@ -584,10 +638,15 @@ class Simulation:
     def nest(self, b: int) -> dict:
         """Trial b's nest measures so far (engine.nest.trial_nest)."""
         c = self.consts[0]
-        return N.trial_nest(
+        out = N.trial_nest(
             self.nest_dep[b], self.nest_queue[b], self.nest_band[b], int(self.trials["queue_max"][b]),
             int(self.tick[b]), self.dt, int(c["dep_bin"]), int(c["queue_bin"]),
         )  # fmt: skip
+        nests = self.nests[b, : int(self.trials["n_nests"][b])]
+        out["deposits_by_nest"] = [int(v) for v in nests["deposits"]]
+        out["nest_positions"] = [[float(x), float(y)] for x, y in zip(nests["x"], nests["y"], strict=True)]
+        out["depot_moving_s"] = [float(v) for v in nests["moving_s"]]
+        return out
 
     def profile(self) -> dict:
         """Where the robots' time went (engine.profile): mean and sd over the trials of this batch."""
@@ -621,6 +680,8 @@ class Simulation:
             configs=[c.model_dump_json() for c in self.configs],
             pheromone_capacity=int(self.pher.shape[1]),
             pheromone_clock=int(self.consts[0]["pher_clock"]),
+            nests=self.fr_nest[:nframes].copy(),
+            n_nests=self.trials["n_nests"].copy(),
         )
 
 
@@ -660,9 +721,17 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
     # engine.dynamics: a body is at most as fast as its wheels and the surface of a turning robot it
     # touches; a servoed body lags its free path after a change of command by at most v^2 / 2a and a
     # physics step: for both robots of a pair, twice over
+    mech = cfg.mechanics
+    nests = cfg.nests
+    depot = nests.depot
+    q = p.control_period if mech.control_rate is None else 1.0 / mech.control_rate
+    # ARGoS steps its physics 10 times per controller tick: a faster controller steps (and lags) finer
+    physics_step = p.physics_step if mech.control_rate is None else min(p.physics_step, q / 10.0)
+    lag = p.actuation_lag if mech.control_rate is None else min(p.actuation_lag, q / 10.0)
+    arrive_r = nests.arrival_factor * p.nest_radius
     v_reach = p.linear_speed + p.angular_speed * p.radius
     accel = p.drive_force / p.mass
-    ramp_margin = 2.0 * (p.linear_speed**2 / accel + 2.0 * p.linear_speed * p.physics_step)
+    ramp_margin = 2.0 * (p.linear_speed**2 / accel + 2.0 * p.linear_speed * physics_step)
     values = {
         "controller": S.REFERENCE if reference else S.CONTINUOUS,
         "dt": dt,
@@ -674,9 +743,9 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
         "dens_r": p.density_radius,
         "nest_r": p.nest_radius,
         "step": p.search_step,
-        "q": p.control_period,
+        "q": q,
         "turn_s_per_rad": p.turn_seconds_per_rad,
-        "lag": p.actuation_lag,
+        "lag": lag,
         "prox_range": p.proximity_range,
         "prox_curve": S.PROX_FOOTBOT if p.proximity_curve == "footbot" else S.PROX_EXPONENTIAL,
         "bump_r": p.gripper_bump,
@@ -684,7 +753,7 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
         "mass": p.mass,
         "drive_force": p.drive_force,
         "mu": p.contact_friction,
-        "h": p.physics_step,
+        "h": physics_step,
         "iters": p.solver_iterations,
         "v_reach": v_reach,
         "ramp_margin": ramp_margin,
@@ -701,6 +770,18 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
         "dep_bin": N.bin_ticks(N.DEPOSIT_BIN_S, dt),
         "queue_bin": N.bin_ticks(N.QUEUE_BIN_S, dt),
         "queue_r": N.QUEUE_RADIUS_M,
+        "arrive_r2": arrive_r * arrive_r,
+        "dynamic": int(nests.dynamic),
+        "depot_step": depot.speed * dt,
+        "pullback": depot.pullback,
+        "clear_r2": depot.clearance * depot.clearance,
+        "idle_min": depot.idle_minutes,
+        "drift": depot.drift,
+        "drift_margin": depot.drift_margin,
+        "switch_every": int(round(mech.switch_period / dt)),
+        "giveup_every": int(round(mech.give_up_period / dt)),
+        "informed_rule": S.RULE_MPFA if mech.informed_turn == "mpfa" else S.RULE_CPFA,
+        "avoid_rule": S.RULE_MPFA if mech.avoidance == "mpfa" else S.RULE_CPFA,
     }
     for name, value in values.items():
         c[0][name] = value

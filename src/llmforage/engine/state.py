@@ -184,6 +184,18 @@ ROBOT = np.dtype(
         ("first_search_t", "f8"),
         ("first_exit_t", "f8"),
         ("first_edge_t", "f8"),
+        # nests (engine.depots; docs/mpfa.md): the nest the robot serves, its position as the robot last
+        # read it, and the robot's entry in that nest's fidelity table (ENTRY_*), which a dynamic depot's
+        # target reads
+        ("home", "i8"),
+        ("hx", "f8"),
+        ("hy", "f8"),
+        ("entry", "i8"),
+        # the MPFA's avoidance (mechanics.avoidance = "mpfa"): ticks left in which turns drive forward, the
+        # reaction fired this tick, and the stream its delays are drawn from
+        ("fwd_n", "i8"),
+        ("trig", "i8"),
+        ("arng", "u8"),
     ],
     align=True,
 )
@@ -207,6 +219,10 @@ TRIAL = np.dtype(
         ("logic_done", "i8"),  # the logic of the current tick has run (a trial may pause after it)
         ("awaiting", "i8"),  # paused before this tick's logic: a robot's release time came, not its answer
         ("queue_max", "i8"),  # most robots near the nest at once so far (engine.nest)
+        ("n_nests", "i8"),
+        ("depot_due", "i8"),  # some dynamic depot's target is due after this tick's logic (engine.depots)
+        ("goal", "i8"),  # deposits whose time is recorded (0: none)
+        ("goal_t", "f8"),  # when the goal-th deposit was made (NEVER: not yet)
         # the seven CPFA parameters (config.models.PARAM_NAMES)
         ("p_s", "f8"),
         ("p_r", "f8"),
@@ -263,12 +279,55 @@ CONSTS = np.dtype(
         ("dep_bin", "i8"),
         ("queue_bin", "i8"),
         ("queue_r", "f8"),
+        # nests and depots (engine.depots, docs/mpfa.md)
+        ("arrive_r2", "f8"),  # a returning robot has arrived within this squared distance of its nest
+        ("dynamic", "i8"),
+        ("depot_step", "f8"),  # m a depot moves per tick
+        ("pullback", "f8"),
+        ("clear_r2", "f8"),
+        ("idle_min", "i8"),
+        ("drift", "f8"),
+        ("drift_margin", "f8"),
+        # the MPFA controller's mechanics (config.MechanicsConfig)
+        ("switch_every", "i8"),  # ticks between p_s tests
+        ("giveup_every", "i8"),  # ticks between p_r tests
+        ("informed_rule", "i8"),  # RULE_*
+        ("avoid_rule", "i8"),
+    ],
+    align=True,
+)
+
+# Which rule (config.MechanicsConfig): CPFA-ARGoS's or the MPFA code's.
+RULE_CPFA, RULE_MPFA = 0, 1
+# A robot's entry in its nest's fidelity table: none, its site only, its site and its density count.
+ENTRY_NONE, ENTRY_SITE, ENTRY_DENSITY = 0, 1, 2
+
+#: One nest of a trial (engine.depots): where it is, where a dynamic depot heads, the whole minute it was
+#: last visited, the deposits made at it, the seconds it moved, and the scratch of its target's update.
+NEST = np.dtype(
+    [
+        ("x", "f8"),
+        ("y", "f8"),
+        ("tx", "f8"),
+        ("ty", "f8"),
+        ("visited", "i8"),
+        ("deposits", "i8"),
+        ("moving_s", "f8"),
+        ("due", "i8"),
+        ("sx", "f8"),
+        ("sy", "f8"),
+        ("sw", "f8"),
+        ("ux", "f8"),
+        ("uy", "f8"),
     ],
     align=True,
 )
 
 # t: the time its decay counts from; t_laid: when it was laid (they differ under the reference clock).
-PHEROMONE = np.dtype([("x", "f8"), ("y", "f8"), ("t", "f8"), ("t_laid", "f8")], align=True)
+# nest: the nest whose list it is on; dens: the density count c of the find it marks.
+PHEROMONE = np.dtype(
+    [("x", "f8"), ("y", "f8"), ("t", "f8"), ("t_laid", "f8"), ("nest", "i8"), ("dens", "f8")], align=True
+)
 EMPTY_SLOT = -1e300  # laying time of a free pheromone slot
 
 PARAM_FIELDS = ("p_s", "p_r", "rho_u", "lambda_i", "lambda_sf", "lambda_lp", "lambda_d")
@@ -281,9 +340,11 @@ PARAM_FIELDS = ("p_s", "p_r", "rho_u", "lambda_i", "lambda_sf", "lambda_lp", "la
 #: ``tick[b]``.  What the trials record: every ``record_every`` ticks (0: never) a frame, ``fr_pose[f, b, r]``
 #: (x, y, heading), ``fr_int[f, b, r]`` (state, carrying) and ``fr_trial[f, b]`` (deposited, left); when
 #: ``log``, the event log ``ev[b, n]`` (LOG_FIELDS columns, COL_*) with ``ev_n[b]`` rows written; the nest
-#: measures (engine.nest) ``nest_dep[b]``, ``nest_queue[b]`` and ``nest_band[b]``.
+#: measures (engine.nest) ``nest_dep[b]``, ``nest_queue[b]`` and ``nest_band[b]``; the nests ``nests[b, n]``
+#: (NEST), each nest's random stream ``nest_rng[b, n]`` (a dynamic depot's drift) and, when recording, the
+#: nests' positions in each frame ``fr_nest[f, b, n]`` (x, y).
 Batch = namedtuple(
     "Batch",
     "robots rng trials consts items ialive cstart citems pher tick "
-    "fr_pose fr_int fr_trial record_every ev ev_n log nest_dep nest_queue nest_band",
+    "fr_pose fr_int fr_trial record_every ev ev_n log nest_dep nest_queue nest_band nests nest_rng fr_nest",
 )

@@ -8,8 +8,8 @@ reconstructs the list exactly from the laying events.
 
 Event rows are (time, robot, kind, a, b, c, d), read by column name (engine.codes.LogColumn: ``TIME``,
 ``ROBOT``, ``KIND``, and the payload a-d by kind): pickup (item, density, site x, site y), deposit (trial
-total, x, y), pheromone (x, y, decay stamp), request (event, x, y), action (action, event, slot), give_up
-(by decision, x, y), search (informed, x, y).
+total, x, y), pheromone (x, y, decay stamp, nest), request (event, x, y), action (action, event, slot),
+give_up (by decision, x, y), search (informed, x, y).
 """
 
 from __future__ import annotations
@@ -50,6 +50,18 @@ class Trajectory:
     configs: list[str]  # SimConfig JSON per trial
     pheromone_capacity: int = 256
     pheromone_clock: int = 0  # 0 continuous decay, 1 CPFA-ARGoS (whole-second stamps, 0.5 s updates)
+    #: (F, B, N, 2) float32: each nest's position in each frame (dynamic depots move); None: one nest at the
+    #: origin.  ``n_nests[b]``: how many of the N are trial b's.
+    nests: np.ndarray | None = None
+    n_nests: np.ndarray | None = None
+
+    def nest_positions(self, trial: int, frame: int | None = None) -> np.ndarray:
+        """(N_b, 2) trial ``trial``'s nests at frame ``frame`` (None: all frames, (F, N_b, 2))."""
+        if self.nests is None:
+            track = np.zeros((self.poses.shape[0], 1, 2), dtype=np.float32)
+        else:
+            track = self.nests[:, trial, : int(self.n_nests[trial])]
+        return track if frame is None else track[frame]
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -74,14 +86,16 @@ class Trajectory:
         alive[picks[picks[:, LogColumn.TIME] <= t + 1e-9, LogColumn.PICKUP_ITEM].astype(np.int64)] = False
         return alive
 
-    def pheromones_at(self, trial: int, t: float) -> np.ndarray:
-        """(P, 3) active pheromones at time t: x, y, weight."""
+    def pheromones_at(self, trial: int, t: float, nest: int | None = None) -> np.ndarray:
+        """(P, 3) active pheromones at time t: x, y, weight (only nest ``nest``'s list, when given)."""
         laid = self.events_of(trial, "pheromone")
         # The engine keeps at most `capacity` pheromones, replacing the oldest (= weakest) one when full,
         # so the list at time t is among the last `capacity` laid.
         laid = laid[laid[:, LogColumn.TIME] <= t + 1e-9][-self.pheromone_capacity :]
         w = self.pheromone_weight(trial, laid, t)
         keep = w > self.pheromone_threshold
+        if nest is not None:
+            keep &= laid[:, LogColumn.D] == nest
         if not keep.any():
             return np.zeros((0, 3))
         x, y = laid[keep, LogColumn.PHEROMONE_X], laid[keep, LogColumn.PHEROMONE_Y]
@@ -111,6 +125,9 @@ class Trajectory:
             "lambda_d": self.lambda_d,
             "seeds": self.seeds,
         }
+        if self.nests is not None:
+            arrays["nests"] = self.nests
+            arrays["n_nests"] = self.n_nests
         for b, (items, ev) in enumerate(zip(self.items, self.events, strict=True)):
             arrays[f"items_{b}"] = items
             arrays[f"events_{b}"] = ev
@@ -159,4 +176,6 @@ class Trajectory:
                 configs=meta["configs"],
                 pheromone_capacity=int(meta["pheromone_capacity"]),
                 pheromone_clock=int(meta["pheromone_clock"]),
+                nests=data.get("nests"),
+                n_nests=data.get("n_nests"),
             )

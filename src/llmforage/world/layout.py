@@ -1,7 +1,8 @@
-"""Arenas, start poses and the three resource distributions (docs/cpfa.md, "Resource distributions").
+"""Arenas, start poses and the three resource distributions (docs/cpfa.md, "Resource distributions";
+docs/mpfa.md, "Nests" for several nests and their start boxes).
 
 Follows the CPFA-ARGoS loop functions: items on grids at 0.15 m spacing inside clusters, every item at least
-0.10 m from every other and at least nest radius + 0.05 m from the nest centre, all inside the forage range;
+0.10 m from every other and at least nest radius + 0.05 m from every nest centre, all inside the forage range;
 cluster anchors by rejection sampling with a bounded number of tries and a clear error when a layout cannot
 fit.  ``clustered`` = 4 equal clusters; ``powerlaw`` = groups of 4^h clusters of side 2^(rank-1-h), each
 group holding N/rank items, filling stopping once a group's share is reached, even mid-cluster.
@@ -24,12 +25,16 @@ class LayoutError(ValueError):
 
 @dataclass(frozen=True)
 class Arena:
-    """A square arena centred on the nest at the origin."""
+    """A square arena centred on the origin, with its nests (one at the origin unless configured)."""
 
     size: float
     forage_half: float  # items and search targets lie in [-forage_half, forage_half]^2
     wall_half: float  # robots' centres stay inside [-wall_half, wall_half]^2 (inf: no walls)
     nest_radius: float
+    nests: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+
+    def nest_array(self) -> np.ndarray:
+        return np.asarray(self.nests, dtype=np.float64).reshape(-1, 2)
 
     @classmethod
     def from_config(cls, cfg: SimConfig) -> Arena:
@@ -43,7 +48,14 @@ class Arena:
                 f"(robot {preset.name}: radius {preset.radius} m, nest radius {preset.nest_radius} m)"
             )
         wall = half - preset.radius if preset.walls else math.inf
-        return cls(size=cfg.arena.size, forage_half=forage, wall_half=wall, nest_radius=preset.nest_radius)
+        nests = tuple((float(x), float(y)) for x, y in cfg.nests.centres(cfg.arena.size))
+        return cls(
+            size=cfg.arena.size,
+            forage_half=forage,
+            wall_half=wall,
+            nest_radius=preset.nest_radius,
+            nests=nests,
+        )
 
 
 # --- cluster shapes ---------------------------------------------------------------------------------
@@ -116,14 +128,16 @@ def _fits(
     min_sep: float,
     nest_clear: float,
     forage: float,
+    nests: np.ndarray,
 ) -> bool:
     """Whether cluster ``cand`` keeps min_sep from every placed item (``placed[k]`` inside ``boxes[k]`` =
     lo_x, lo_y, hi_x, hi_y), stays off the nest and inside the forage range.  Only clusters whose box
     meets the candidate's, widened by min_sep, are looked at, so a try costs O(clusters + items nearby)."""
     if np.abs(cand).max() > forage + 1e-12:
         return False
-    if (cand * cand).sum(axis=1).min() < nest_clear * nest_clear:
-        return False
+    for nx, ny in nests:
+        if ((cand[:, 0] - nx) ** 2 + (cand[:, 1] - ny) ** 2).min() < nest_clear * nest_clear:
+            return False
     lo = cand.min(axis=0) - min_sep
     hi = cand.max(axis=0) + min_sep
     meets = (boxes[:, 0] <= hi[0]) & (boxes[:, 2] >= lo[0]) & (boxes[:, 1] <= hi[1]) & (boxes[:, 3] >= lo[1])
@@ -142,6 +156,7 @@ def _place_clusters(
 ) -> np.ndarray:
     res = cfg.resources
     nest_clear = arena.nest_radius + res.nest_clearance
+    nests = arena.nest_array()
     placed: list[np.ndarray] = []
     boxes = np.empty((len(plan), 4))
     # Larger clusters first: they are the hardest to fit, and rejection sampling fails fastest on them.
@@ -161,7 +176,9 @@ def _place_clusters(
         for _ in range(res.max_tries):
             anchor = rng.uniform(lo, hi)
             cand = offsets + anchor
-            if _fits(cand, boxes[: len(placed)], placed, res.min_separation, nest_clear, arena.forage_half):
+            if _fits(
+                cand, boxes[: len(placed)], placed, res.min_separation, nest_clear, arena.forage_half, nests
+            ):
                 boxes[len(placed)] = (*cand.min(axis=0), *cand.max(axis=0))
                 placed.append(cand)
                 by_index[i] = cand
@@ -193,7 +210,7 @@ def _random(cfg: SimConfig, arena: Arena, rng: np.random.Generator) -> np.ndarra
                 f"{cfg.arena.size:g} m arena (placed {placed})"
             )
         p = rng.uniform(-arena.forage_half, arena.forage_half, size=2)
-        if math.hypot(p[0], p[1]) < nest_clear:
+        if any(math.hypot(p[0] - nx, p[1] - ny) < nest_clear for nx, ny in arena.nests):
             continue
         cx, cy = int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell))
         ok = True
@@ -216,7 +233,9 @@ def _random(cfg: SimConfig, arena: Arena, rng: np.random.Generator) -> np.ndarra
 
 def _check_capacity(cfg: SimConfig, arena: Arena) -> None:
     res = cfg.resources
-    area = (2 * arena.forage_half) ** 2 - math.pi * (arena.nest_radius + res.nest_clearance) ** 2
+    area = (2 * arena.forage_half) ** 2 - len(arena.nests) * math.pi * (
+        arena.nest_radius + res.nest_clearance
+    ) ** 2
     per_item = (res.spacing if res.distribution != "random" else res.min_separation) ** 2
     # Hexagonal packing of min_sep discs is the densest the random layout could ever reach.
     capacity = int(area / (per_item * (math.sqrt(3) / 2 if res.distribution == "random" else 1.0)))
@@ -230,7 +249,7 @@ def _check_capacity(cfg: SimConfig, arena: Arena) -> None:
 DISTRIBUTION_REGISTRY: dict[str, Callable[[SimConfig, Arena, np.random.Generator], np.ndarray]] = {
     "random": _random,
     "clustered": lambda cfg, arena, rng: _place_clusters(
-        clustered_clusters(cfg.resources.count), cfg, arena, rng
+        clustered_clusters(cfg.resources.count, cfg.resources.clusters), cfg, arena, rng
     ),
     "powerlaw": lambda cfg, arena, rng: _place_clusters(
         powerlaw_clusters(cfg.resources.count), cfg, arena, rng
@@ -300,3 +319,59 @@ def start_poses(preset: RobotPreset, robots: int, arena: Arena) -> np.ndarray:
     if reach > min(arena.wall_half, arena.size / 2):
         raise LayoutError(f"trial.robots = {robots} do not fit around the nest of a {arena.size:g} m arena")
     return poses
+
+
+def nest_start_poses(
+    preset: RobotPreset,
+    robots: int,
+    arena: Arena,
+    nests_cfg,
+    centres: np.ndarray,
+    rng: np.random.Generator,
+    jitter: float,
+) -> np.ndarray:
+    """(R, 3) start poses with several nests (docs/mpfa.md, "Nests"): the robots in blocks, nest 0's first
+    (robots * k // N to robots * (k + 1) // N serve nest k, as the reference's distribute blocks), each
+    block on the preset's start grid around its nest (``grid``, jittered as the single nest's) or uniform
+    in a ``start_box`` square around it, at least a body apart and off every nest centre, facing anywhere
+    (``box``, the MPFA's start)."""
+    n = len(centres)
+    out = np.empty((robots, 3))
+    placed: list[np.ndarray] = []
+    gap2 = (2.0 * preset.radius + 0.01) ** 2
+    lim = min(arena.wall_half, arena.size / 2) - preset.radius
+    for k in range(n):
+        lo, hi = robots * k // n, robots * (k + 1) // n
+        share = hi - lo
+        if share == 0:
+            continue
+        cx, cy = centres[k]
+        if nests_cfg.start == "grid":
+            poses = start_poses(
+                preset, share, Arena(arena.size, arena.forage_half, math.inf, arena.nest_radius)
+            )
+            poses[:, 0] += cx
+            poses[:, 1] += cy
+            poses += rng.uniform(-jitter, jitter, poses.shape)
+            out[lo:hi] = poses
+            continue
+        half = nests_cfg.start_box / 2.0
+        for i in range(lo, hi):
+            for _ in range(10_000):
+                x, y = rng.uniform(cx - half, cx + half), rng.uniform(cy - half, cy + half)
+                if abs(x) > lim or abs(y) > lim:
+                    continue
+                p = np.array([x, y])
+                if placed and (((np.asarray(placed) - p) ** 2).sum(axis=1) < gap2).any():
+                    continue
+                break
+            else:
+                raise LayoutError(
+                    f"nests.start_box = {nests_cfg.start_box:g} m cannot hold nest {k}'s {share} robots"
+                )
+            placed.append(p)
+            out[i] = (x, y, rng.uniform(-math.pi, math.pi))
+    reach = np.abs(out[:, :2]).max() if robots else 0.0
+    if reach > min(arena.wall_half, arena.size / 2):
+        raise LayoutError(f"trial.robots = {robots} do not fit around the nests of a {arena.size:g} m arena")
+    return out
