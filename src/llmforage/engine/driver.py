@@ -62,7 +62,8 @@ def init_robots(batch):
     """Start-up of ``batch`` (state.Batch): every robot DEPARTING, uninformed, on its initial trip, serving
     the nest nearest its start.  The reference controller heads for that nest first (p_s is off until its
     first edge target), unless the trial starts on edge targets (trial.start = "edge", a CHOICE for swarms
-    that would queue for the nest centre); the continuous one for a random search location drawn from the robot's own stream."""
+    that would queue for the nest centre); the continuous one for a random search location drawn from the
+    robot's own stream."""
     robots = batch.robots
     rng = batch.rng
     trials = batch.trials
