@@ -1,6 +1,8 @@
 """Animations (GIF, MP4) and single-frame snapshots of a recorded trial: the moving version of the
 paper's arena figures (``fig:gazebo-distribution``, ``fig:cluster-example``) and of its video, with walls,
-the red nest, the resources still in the arena, pheromone waypoints fading with their weight, robots
+every red nest where it is in that frame (``Trajectory.nest_positions``; numbered when several, with the
+arrival ring, docs/mpfa.md, "Nests") and each dynamic depot's track so far (docs/mpfa.md, "Dynamic
+depots"), the resources still in the arena, pheromone waypoints fading with their weight, robots
 coloured by CPFA state (SURVEYING included) with their heading and a black dot when carrying, a short trail,
 the clock with the deposited count, and every decision point as it happens: a ring on the robot while it
 waits for its answer and a panel with the event, the action carried out and the model's clipped rationale
@@ -30,6 +32,7 @@ from llmforage.engine.codes import RobotState
 from llmforage.engine.trajectory import Trajectory
 from llmforage.viz.decisions import PlacedDecision, action_label, event_label, one_line
 from llmforage.viz.scene import (
+    DEPOT_TRACK_COLOUR,
     NEST_COLOUR,
     PHEROMONE_COLOUR,
     RESOURCE_COLOUR,
@@ -37,6 +40,8 @@ from llmforage.viz.scene import (
     ROBOT_EDGE,
     STATE_COLOURS,
     TRAIL_COLOUR,
+    NestArtists,
+    RecordedNests,
     arena_label,
     as_trajectory,
     check_trial,
@@ -117,7 +122,10 @@ class TrialScene:
         self.n_items = len(self.items)
         size = float(traj.arena_size[trial])
         rr = float(traj.robot_radius)
-        setup_arena_axes(ax, size, traj.nest_radius, walls=has_walls(traj, trial))
+        setup_arena_axes(ax, size, walls=has_walls(traj, trial))
+        # Static nests are part of the background; dynamic depots move with the frame.
+        self.nest_source = RecordedNests.of(traj, trial)
+        self.nest_art = NestArtists(ax, self.nest_source.at(0))
         self._black = np.array(to_rgba(RESOURCE_COLOUR))
         self._clear = np.zeros(4)
         self._state_rgba = np.array([to_rgba(STATE_COLOURS[s]) for s in RobotState])
@@ -178,17 +186,30 @@ class TrialScene:
         handles += [
             dot(RESOURCE_COLOUR, "resource / carried", size=4),
             dot(PHEROMONE_COLOUR, "pheromone", marker="D", size=5),
-            dot(NEST_COLOUR, "nest", size=9),
-            Line2D([], [], color=TRAIL_COLOUR, alpha=0.6, label="trail"),
+            dot(NEST_COLOUR, "nest" if len(self.nest_art.disks) == 1 else "nest (its number)", size=9),
         ]
+        if self.nest_art.rings:
+            handles.append(dot("none", "arrival zone", size=10, edge=NEST_COLOUR))
+        if self.nest_source.dynamic:
+            handles.append(Line2D([], [], color=DEPOT_TRACK_COLOUR, alpha=0.8, label="depot track"))
+        handles.append(Line2D([], [], color=TRAIL_COLOUR, alpha=0.6, label="trail"))
         if self.decisions:
             handles.append(dot("none", "decision", size=10, edge=DECISION_COLOUR))
         where = {"loc": "upper left", "bbox_to_anchor": (0.7, 0.74), "fontsize": 8, "frameon": False}
         fig.legend(handles=handles, **{**where, **placement})
 
     def artists(self) -> list:
-        """Everything ``update`` changes, in drawing order."""
-        moving = [self.item_art, self.pher_art, self.trail_art, self.robot_art, self.head_art, self.cargo_art]
+        """Everything ``update`` changes, in drawing order (dynamic depots first, under everything)."""
+        nests = self.nest_art.artists() if self.nest_source.dynamic else []
+        moving = [
+            *nests,
+            self.item_art,
+            self.pher_art,
+            self.trail_art,
+            self.robot_art,
+            self.head_art,
+            self.cargo_art,
+        ]
         moving.append(self.ring_art)
         if self.focus_art is not None:
             moving.append(self.focus_art)
@@ -201,6 +222,8 @@ class TrialScene:
     def update(self, frame: int) -> list:
         traj, b, r = self.traj, self.trial, self.n_robots
         t = float(traj.frame_times[frame])
+        if self.nest_source.dynamic:
+            self.nest_art.update(self.nest_source.at(frame))
         alive = traj.items_alive_at(b, t)
         item_fc = np.where(alive[:, None], self._black, self._clear)
         self.item_art.set_facecolor(item_fc if len(item_fc) else self._clear[None])

@@ -5,6 +5,8 @@ Each panel is the recorded frame nearest the moment (``viz.animate.TrialScene``)
 moments come from the trial's event log and, for the decision's rationale, from its decision log
 (``viz.decisions``).  The decision panel shows the robot when the engine carries the action out, after the
 latency it stood still, and a little later when there was none, so that it is not the deposit's frame again.
+The panels draw every nest where it is in their frame, and each dynamic depot's track so far (docs/mpfa.md,
+"Nests" and "Dynamic depots"); the view frames the trip and the nest the robot delivers to.
 """
 
 from __future__ import annotations
@@ -133,16 +135,27 @@ def frame_at_or_after(traj: Trajectory, t: float) -> int:
     return int(np.clip(np.ceil(float(t) / frame_dt - 1e-9), 0, traj.poses.shape[0] - 1))
 
 
-def trip_view(traj: Trajectory, trial: int, robot: int, frames: list[int]) -> tuple[float, float, float]:
+def nearest_nest(traj: Trajectory, trial: int, robot: int, frame: int) -> np.ndarray:
+    """(2,) the nest nearest ``robot`` in ``frame``, ties to the lower index (at a deposit: the nest it
+    delivers to, docs/mpfa.md, "Which nest a robot serves")."""
+    nests = np.asarray(traj.nest_positions(trial, frame), dtype=float)
+    where = traj.poses[frame, trial, robot, :2].astype(float)
+    return nests[int(np.argmin(((nests - where) ** 2).sum(axis=1)))]
+
+
+def trip_view(
+    traj: Trajectory, trial: int, robot: int, frames: list[int], nest: tuple[float, float] = (0.0, 0.0)
+) -> tuple[float, float, float]:
     """``(x centre, y centre, side)`` of the square the panels show: the robot's path over the frames, the
-    nest, a margin; never beyond the arena's own margin."""
+    nest at ``nest``, a margin; never beyond the arena's own margin."""
     lo, hi = min(frames), max(frames)
     path = traj.poses[lo : hi + 1, trial, robot, :2].astype(float)
-    nest = float(traj.nest_radius)
-    xmin = min(path[:, 0].min(), -nest) - VIEW_MARGIN_M
-    xmax = max(path[:, 0].max(), nest) + VIEW_MARGIN_M
-    ymin = min(path[:, 1].min(), -nest) - VIEW_MARGIN_M
-    ymax = max(path[:, 1].max(), nest) + VIEW_MARGIN_M
+    radius = float(traj.nest_radius)
+    nx, ny = float(nest[0]), float(nest[1])
+    xmin = min(path[:, 0].min(), nx - radius) - VIEW_MARGIN_M
+    xmax = max(path[:, 0].max(), nx + radius) + VIEW_MARGIN_M
+    ymin = min(path[:, 1].min(), ny - radius) - VIEW_MARGIN_M
+    ymax = max(path[:, 1].max(), ny + radius) + VIEW_MARGIN_M
     arena = float(traj.arena_size[trial]) * 1.06
     side = min(arena, max(xmax - xmin, ymax - ymin, VIEW_MIN_SIDE_M))
     limit = (arena - side) / 2.0
@@ -166,7 +179,8 @@ def snapshot_strip(
     fig = new_figure(4.0 * len(moments), 5.2, dpi)
     width = 1.0 / len(moments)
     frames = [frame_at_or_after(traj, m.shown_at) for m in moments]
-    cx, cy, side = trip_view(traj, trial, robot, frames)
+    delivered = next(f for m, f in zip(moments, frames, strict=True) if m.kind == "deposit")
+    cx, cy, side = trip_view(traj, trial, robot, frames, tuple(nearest_nest(traj, trial, robot, delivered)))
     scene = None
     for k, (moment, frame) in enumerate(zip(moments, frames, strict=True)):
         ax = fig.add_axes((k * width + 0.01, 0.12, width - 0.02, 0.64))
