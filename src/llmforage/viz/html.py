@@ -3,9 +3,11 @@ and its decisions go into the page as inline JSON and a small inline script draw
 play/pause, a speed choice and a scrub bar.  No external URL is referenced, so the file opens offline and
 can be mailed.
 
-The picture is the animation's (``viz.animate``), i.e. the paper's arena figure in motion: walls, the red
-nest, remaining resources, pheromone waypoints whose opacity is their weight, robots coloured by CPFA state
-with a black dot when carrying, a short trail, and a ring on every robot waiting for a decision.  A click on
+The picture is the animation's (``viz.animate``), i.e. the paper's arena figure in motion: walls, every red
+nest where it is in the frame (numbered when several, with its arrival ring: docs/mpfa.md, "Nests") and
+each dynamic depot's track so far (docs/mpfa.md, "Dynamic depots"), remaining resources, pheromone
+waypoints whose opacity is their weight, robots coloured by CPFA state with a black dot when carrying, a
+short trail, and a ring on every robot waiting for a decision.  A click on
 a robot follows it (its state, the resource it carries, its trip); the decision panel lists the decisions up
 to the current time (docs/llm-foraging.md, "Prompt": robot, event, prompt fields, answer, action, fallback
 reason, latency), and a click on one jumps there.
@@ -15,8 +17,9 @@ Model text is untrusted input to this page: the JSON is inert (``<script type="a
 (never ``innerHTML``), and a Content-Security-Policy lets only the viewer's own script run (by its hash) and
 no request leave the page.
 
-To stay small, positions are stored in millimetres and headings in milliradians as integers, resources once
-with their pickup time, pheromones as their laying events (the page recomputes each weight exactly as
+To stay small, positions are stored in millimetres and headings in milliradians as integers (the nests' per
+frame too: a recording from before several nests is one nest at the origin), resources once with their
+pickup time, pheromones as their laying events (the page recomputes each weight exactly as
 ``Trajectory.pheromones_at`` does), and decisions as columns.
 """
 
@@ -36,6 +39,8 @@ from llmforage.engine.trajectory import Trajectory
 from llmforage.viz.animate import DECISION_COLOUR, DECISION_LINGER_S, FOCUS_COLOUR, frame_indices
 from llmforage.viz.decisions import EVENT_LABELS, PlacedDecision, recorded_decisions
 from llmforage.viz.scene import (
+    ARRIVAL_ALPHA,
+    DEPOT_TRACK_COLOUR,
     FLOOR_COLOUR,
     NEST_COLOUR,
     PHEROMONE_COLOUR,
@@ -44,12 +49,13 @@ from llmforage.viz.scene import (
     STATE_COLOURS,
     TRAIL_COLOUR,
     WALL_COLOUR,
+    RecordedNests,
     as_trajectory,
     check_trial,
     has_walls,
 )
 
-VIEWER_VERSION = 2
+VIEWER_VERSION = 3
 
 
 def _mm(values: np.ndarray) -> list[int]:
@@ -121,6 +127,7 @@ def viewer_data(
     drops = traj.events_of(b, "deposit")
     laid = traj.events_of(b, "pheromone")
     frame_dt = float(times[1] - times[0]) if len(times) > 1 else traj.dt * traj.record_every
+    nests = RecordedNests.of(traj, b)
     return {
         "version": VIEWER_VERSION,
         "trial": b,
@@ -130,6 +137,13 @@ def viewer_data(
         "nest_radius": float(traj.nest_radius),
         "robot_radius": float(traj.robot_radius),
         "resource_radius": RESOURCE_RADIUS,
+        "nests": {
+            "count": int(nests.track.shape[1]),
+            "x": _mm(nests.track[frames, :, 0]),
+            "y": _mm(nests.track[frames, :, 1]),
+            "arrival_radius": nests.arrival,
+            "dynamic": nests.dynamic,
+        },
         "robots": r,
         "frames": len(frames),
         "frame_dt": frame_dt,
@@ -166,6 +180,8 @@ def viewer_data(
             "floor": FLOOR_COLOUR,
             "wall": WALL_COLOUR,
             "nest": NEST_COLOUR,
+            "arrival_alpha": ARRIVAL_ALPHA,
+            "depot_track": DEPOT_TRACK_COLOUR,
             "resource": RESOURCE_COLOUR,
             "pheromone": PHEROMONE_COLOUR,
             "trail": TRAIL_COLOUR,
@@ -192,6 +208,7 @@ _SCRIPT = r"""
   const $ = (id) => document.getElementById(id);
   const D = JSON.parse($("trajectory").textContent);
   const R = D.robots, F = D.frames, C = D.colours, P = D.pheromones, Q = D.decisions, T = D.trips;
+  const NS = D.nests, NN = NS.count;
   const N = Q.t.length;
   const canvas = $("arena"), ctx = canvas.getContext("2d");
   const slider = $("slider"), button = $("play"), speed = $("speed"), info = $("info");
@@ -255,6 +272,42 @@ _SCRIPT = r"""
     ctx.lineWidth = width;
     ctx.stroke();
   }
+  // Nest k's position at frame i, in mm.
+  function nestsAt(i) {
+    const out = [];
+    for (let k = 0; k < NN; k++) out.push([NS.x[i * NN + k], NS.y[i * NN + k]]);
+    return out;
+  }
+  function drawNests(i) {
+    if (NS.dynamic && i > 0) {
+      ctx.globalAlpha = 0.8;
+      ctx.strokeStyle = C.depot_track;
+      ctx.lineWidth = 1.5;
+      for (let k = 0; k < NN; k++) {
+        ctx.beginPath();
+        ctx.moveTo(px(NS.x[k]), py(NS.y[k]));
+        for (let f = 1; f <= i; f++) ctx.lineTo(px(NS.x[f * NN + k]), py(NS.y[f * NN + k]));
+        ctx.stroke();
+      }
+    }
+    const reach = 1000 * (0.72 * Math.max(D.nest_radius, NS.arrival_radius) + 0.03);
+    for (const [k, [x, y]] of nestsAt(i).entries()) {
+      if (NS.arrival_radius > 0) {
+        ctx.globalAlpha = C.arrival_alpha;
+        ring(x, y, NS.arrival_radius, C.nest, 1.2);
+      }
+      ctx.globalAlpha = 1;
+      disk(x, y, D.nest_radius, C.nest);
+      if (NN > 1) {
+        ctx.fillStyle = C.depot_track;
+        ctx.font = "bold 11px sans-serif";
+        ctx.textAlign = "left";
+        ctx.textBaseline = "bottom";
+        ctx.fillText(String(k), px(x + reach), py(y + reach));
+      }
+    }
+    ctx.globalAlpha = 1;
+  }
   function trail(r, lo, i) {
     ctx.beginPath();
     ctx.moveTo(px(D.x[lo * R + r]), py(D.y[lo * R + r]));
@@ -271,7 +324,7 @@ _SCRIPT = r"""
     ctx.strokeStyle = D.walls ? C.wall : "#9e9e9e";
     ctx.lineWidth = D.walls ? 3 : 1;
     ctx.strokeRect(o, o, s, s);
-    disk(0, 0, D.nest_radius, C.nest);
+    drawNests(i);
     for (const k of aliveItems(i)) disk(D.items[2 * k], D.items[2 * k + 1], D.resource_radius, C.resource);
     for (const [x, y, w] of activePheromones(i)) {
       ctx.globalAlpha = Math.min(1, w);
@@ -497,8 +550,11 @@ _SCRIPT = r"""
   const legend = $("legend");
   const keys = C.state_names.map((name, k) => [name, C.states[k], false]).concat([
     ["resource / carried", C.resource, false], ["pheromone (opacity = weight)", C.pheromone, false],
-    ["nest", C.nest, false], ["asking / just decided", C.decision, true], ["followed robot", C.focus, true],
-  ]);
+    [NN > 1 ? "nest (its number)" : "nest", C.nest, false],
+  ].concat(NS.arrival_radius > 0 ? [["arrival zone", C.nest, true]] : [],
+    NS.dynamic ? [["depot track", C.depot_track, false]] : [], [
+    ["asking / just decided", C.decision, true], ["followed robot", C.focus, true],
+  ]));
   for (const [name, colour, isRing] of keys) {
     const row = document.createElement("div");
     const key = document.createElement("span");
@@ -511,8 +567,9 @@ _SCRIPT = r"""
   slider.max = String(F - 1);
   render(0);
   globalThis.llmforageViewer = {
-    data: D, render, aliveItems, activePheromones, deciding, frameAt, follow, jumpTo,
+    data: D, render, aliveItems, activePheromones, deciding, frameAt, follow, jumpTo, nestsAt,
     robotPixel: (r) => [px(D.x[frame * R + r]), py(D.y[frame * R + r])],
+    nestPixel: (k, i = frame) => [px(NS.x[i * NN + k]), py(NS.y[i * NN + k])],
     state: () => ({ frame, playing, followed, selected }),
   };
 })();
