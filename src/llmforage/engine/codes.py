@@ -75,6 +75,7 @@ class LogColumn(IntEnum):
     PHEROMONE_X = 3
     PHEROMONE_Y = 4
     PHEROMONE_STAMP = 5
+    PHEROMONE_NEST = 6  # the nest whose list it is on (docs/mpfa.md)
     # request: the decision point (Event), where the robot was
     REQUEST_EVENT = 3
     REQUEST_X = 4

@@ -80,7 +80,7 @@ def mpfa_config(
             "tick": 1.0 / 32.0,
             "start": "edge",
             "goal_fraction": GOAL_FRACTION,
-        },  # fmt: skip
+        },
         nests=nests,
         mechanics={
             "control_rate": 32.0,
