@@ -312,11 +312,13 @@ def test_run_preset_is_the_named_configuration_and_options_override_it():
     )
     assert result.exit_code == 0, result.output
     cfg = json.loads(result.stdout)["config"]
-    assert (cfg["robot"], cfg["arena"]["size"], cfg["resources"]["count"]) == ("footbot", 25.0, 2500)
+    assert (cfg["robot"], cfg["arena"]["size"], cfg["resources"]["count"]) == ("footbot", 64.55, 16000)
     assert (
         cfg["trial"]["robots"] == 1000 and cfg["trial"]["duration"] == 5.0 and cfg["trial"]["start"] == "edge"
     )
-    assert cfg["params"]["p_s"] == pytest.approx(0.504)  # CPFAExample's, not the shipped GA parameters
+    assert cfg["nests"]["count"] == 169 and cfg["nests"]["dynamic"]
+    # the dynamic MPFA's reference parameters for random items, not the shipped GA parameters
+    assert cfg["params"]["p_s"] == pytest.approx(0.762031074299)
 
 
 @pytest.mark.parametrize(

@@ -235,10 +235,14 @@ def test_a_crowd_that_starts_apart_stays_apart():
 
 
 def test_swarm_presets():
-    for name, (robots, arena, items) in SWARM_PRESETS.items():
+    for name, (robots, arena, items, depots) in SWARM_PRESETS.items():
         cfg = swarm_preset(name, duration=10.0)
         assert (cfg.trial.robots, cfg.arena.size, cfg.resources.count) == (robots, arena, items)
-        assert cfg.robot == "footbot" and cfg.resources.distribution == "powerlaw"
+        assert cfg.robot == "footbot" and cfg.resources.distribution == "random"
+        assert cfg.nests.dynamic and cfg.nests.count == depots and cfg.nests.layout == "grid"
+        # the MPFA experiment's density: 0.24 robots per m^2, 16 items and a sixth of a depot per robot
+        assert robots / arena**2 == pytest.approx(0.24, rel=1e-3)
+        assert items == 16 * robots and depots == pytest.approx(robots / 6, rel=0.05)
         assert cfg.pheromones.capacity >= robots
     with pytest.raises(ValueError, match="swarm-1k"):
         swarm_preset("swarm-2k")
@@ -248,16 +252,18 @@ def test_swarm_presets():
 
 @pytest.mark.slow
 def test_swarm_1k_runs_and_forages():
-    cfg = swarm_preset("swarm-1k", duration=300.0)
+    cfg = swarm_preset("swarm-1k", duration=120.0)
     (result,) = Simulation(cfg, [5]).run(CPFAPolicy())
-    # every item is somewhere: at the nest, still out, or held; the nest's count is its robots' deposits
+    # every item is somewhere: at a depot, still out, or held; the depots' counts are the robots' deposits
     assert result.deposited + result.remaining + result.carried == cfg.resources.count
     assert sum(result.deposits_by_robot) == result.deposited and len(result.deposits_by_robot) == 1_000
+    assert sum(result.nest["deposits_by_nest"]) == result.deposited
     assert result.carried <= cfg.trial.robots
-    # the swarm forages: hundreds of items picked up in 300 s (413 held, 4 home for seed 5: the crowd at the
-    # one nest holds the carriers back, README "swarm"), trails laid for what was brought home
-    assert result.deposited > 0 and result.deposited + result.carried >= 200
-    assert result.pheromones_laid > 0
+    # the swarm forages at every depot: well over a deposit per robot in 120 s (the one-nest swarm of the
+    # same size brings home a handful, docs/mpfa.md "Swarms")
+    assert result.deposited > 1_000
+    assert sum(1 for d in result.nest["deposits_by_nest"] if d) > 0.9 * cfg.nests.count
+    assert max(result.nest["depot_moving_s"]) > 0
 
 
 def test_start_nest_is_the_reference_rule_and_edge_starts_on_edge_targets():

@@ -101,8 +101,8 @@ def depots_tick(nests, nest_rng, tr, c, b, t):
         nest = nests[b, k]
         dx = nest.tx - nest.x
         dy = nest.ty - nest.y
-        d = math.sqrt(dx * dx + dy * dy)
-        if d > 0.0:
+        if dx != 0.0 or dy != 0.0:
+            d = math.sqrt(dx * dx + dy * dy)
             if d <= c.depot_step:
                 nest.x = nest.tx
                 nest.y = nest.ty
@@ -136,7 +136,8 @@ def depot_targets(nests, pher, rb, tr, c, b, t):
     slots = pher.shape[1]
     for s in range(slots):
         p = pher[b, s]
-        if weight(p, t, tr.lambda_d, c.pher_clock) > c.pher_thresh and nests[b, p.nest].due == 1:
+        # the nest's flag first: a weight costs an exponential, and most slots belong to other nests
+        if nests[b, p.nest].due == 1 and weight(p, t, tr.lambda_d, c.pher_clock) > c.pher_thresh:
             nest = nests[b, p.nest]
             nest.sx += p.dens * p.x
             nest.sy += p.dens * p.y
@@ -170,7 +171,7 @@ def depot_targets(nests, pher, rb, tr, c, b, t):
                 nest.sy = nest.ty
     for s in range(slots):
         p = pher[b, s]
-        if weight(p, t, tr.lambda_d, c.pher_clock) > c.pher_thresh and nests[b, p.nest].due == 1:
+        if nests[b, p.nest].due == 1 and weight(p, t, tr.lambda_d, c.pher_clock) > c.pher_thresh:
             nest = nests[b, p.nest]
             if (nest.sx - p.x) ** 2 + (nest.sy - p.y) ** 2 <= c.clear_r2:
                 nest.sx -= c.pullback * nest.ux

@@ -3,93 +3,27 @@ foot-bots on 10 x 10 m with 384 targets, run in the engine for the CPFA, the sta
 MPFA, with each variant's own GA-tuned parameters for each distribution, next to the minutes to 338 of 384
 recorded in the reference's repository (data/mpfa_reference.json, docs/data.md).
 
-``mpfa_config`` builds a case as the reference's experiment files set it up (docs/mpfa.md, "The MPFA
-controller"); ``reference_comparison`` runs fresh seeds of every case and lays the minutes to 338 next to
-the recorded ones, with a pass at a mean within +-15 %.
+``config.presets.mpfa_config`` builds a case as the reference's experiment files set it up (docs/mpfa.md,
+"The MPFA controller"); ``reference_comparison`` runs fresh seeds of every case and lays the minutes to 338
+next to the recorded ones, with a pass at a mean within +-15 %.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from importlib import resources
 from typing import Any
 
 import numpy as np
 
-from llmforage.config.models import CPFAParams, SimConfig
+from llmforage.config.presets import MPFA_VARIANTS, mpfa_config, mpfa_reference
 from llmforage.engine.sim import Simulation
 from llmforage.policies.cpfa import CPFAPolicy
 
-VARIANTS = ("CPFA", "static_MPFA", "dynamic_MPFA")
+VARIANTS = MPFA_VARIANTS
 DISTRIBUTIONS = ("random", "clustered", "powerlaw")
-#: The reference stops at 88 % of its 384 targets: 338.
-GOAL_FRACTION = 0.88
 #: A case's mean passes within this relative distance of the recorded mean.
 TOLERANCE = 0.15
-
-
-def reference_data() -> dict[str, Any]:
-    """data/mpfa_reference.json: per variant and distribution, the parameters and the recorded minutes."""
-    text = resources.files("llmforage.data").joinpath("mpfa_reference.json").read_text()
-    return json.loads(text)
-
-
-def _check(variant: str, distribution: str) -> None:
-    if variant not in VARIANTS:
-        raise ValueError(f"variant {variant!r}; allowed: {', '.join(VARIANTS)}")
-    if distribution not in DISTRIBUTIONS:
-        raise ValueError(f"distribution {distribution!r}; allowed: {', '.join(DISTRIBUTIONS)}")
-
-
-def mpfa_config(
-    variant: str,
-    distribution: str,
-    duration: float = 2400.0,
-    robots: int = 24,
-    params: CPFAParams | None = None,
-) -> SimConfig:
-    """One case of the reference's experiment (its CPFA folder's, Static_MPFA's or Dynamic_MPFA's files):
-
-    - foot-bots ticking 32 times a second, p_s and p_r tested every 5 s, the MPFA's avoidance; the MPFA
-      variants' spiral informed turn (the CPFA folder's files of the recorded era turn as CPFA-ARGoS);
-    - a nest counts as reached at twice its radius; robots start uniform in 1 m boxes around the four
-      nests (the CPFA: in [-0.6, 0.6]^2 around its one nest), facing anywhere, on their first edge targets;
-    - 384 targets: random, 6 clusters of 8 x 8, or powerlaw; the time of the 338th deposit is recorded."""
-    _check(variant, distribution)
-    if params is None:
-        params = CPFAParams(**reference_data()["variants"][variant][distribution]["params"])
-    central = variant == "CPFA"
-    nests: dict[str, Any] = {
-        "arrival_factor": 2.0,
-        "start": "box",
-        "start_box": 1.2 if central else 1.0,
-        "dynamic": variant == "dynamic_MPFA",
-    }
-    if not central:
-        nests.update(count=4, layout="quadrants")
-    return SimConfig(
-        robot="footbot",
-        arena={"size": 10.0},
-        resources={"count": 384, "distribution": distribution, "clusters": 6},
-        params=params,
-        trial={
-            "robots": robots,
-            "duration": duration,
-            "tick": 1.0 / 32.0,
-            "start": "edge",
-            "goal_fraction": GOAL_FRACTION,
-        },
-        nests=nests,
-        mechanics={
-            "control_rate": 32.0,
-            "switch_period": 5.0,
-            "give_up_period": 5.0,
-            "informed_turn": "cpfa-argos" if central else "mpfa",
-            "avoidance": "mpfa",
-        },
-    )
 
 
 def _stats(values: list[float]) -> tuple[float, float]:
@@ -123,7 +57,7 @@ def reference_comparison(
 ) -> list[dict[str, Any]]:  # fmt: skip
     """Every case: ours (per seed, mean, sd) next to the recorded minutes (n, mean, sd), the ratio of the
     means and whether it is within +-15 %."""
-    data = reference_data()["variants"]
+    data = mpfa_reference()["variants"]
     rows = []
     for variant in variants:
         for distribution in distributions:
@@ -153,4 +87,4 @@ def reference_comparison(
     return rows
 
 
-__all__ = ["DISTRIBUTIONS", "VARIANTS", "mpfa_config", "reference_comparison", "reference_data", "run_case"]
+__all__ = ["DISTRIBUTIONS", "VARIANTS", "reference_comparison", "run_case"]
