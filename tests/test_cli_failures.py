@@ -185,6 +185,9 @@ BAD_INPUTS = [
     (["tune", "--checkpoint", "blocker/ga.ckpt"], "--checkpoint blocker/ga.ckpt: cannot write under"),
     (["tune", "--preset", "fast"], "--preset = 'fast'; allowed: paper"),
     (["tune", "--per-config", "--grid", "mine"], "--grid = 'mine'; allowed: paper"),
+    (["tune", "--per-config", "--config", "huge_seed.toml"],
+     "--config: --per-config tunes every cell of --grid paper; it takes no --config"),
+    (["tune", "--per-config", "--robots", "8", "--arena", "6"], "it takes no --robots, --arena"),
 ]  # fmt: skip
 
 

@@ -33,6 +33,8 @@ from llmforage.cli.render import print_files, print_ga
 
 #: What one GA run writes in --out.
 TUNE_FILES = ("ga_cpfa.toml", "ga_cpfa_fitness.png")
+#: The options that set the one configuration a single GA run trains on (ConfigOptions' names).
+TRAINING_OPTIONS = ("config", "robot", "robots", "arena", "resources", "distribution")
 #: The GA settings the command line may change (None: the preset's).
 SETTING_NAMES = (
     "population", "generations", "trials", "duration", "seed", "elites", "mutation_sigma", "mutation_prob",
@@ -93,7 +95,8 @@ def tune(
 ) -> None:
     """Tune the 7 CPFA parameters with the GA (paper Sec. 5.1) and write a parameters TOML."""
     given = {name: value for name, value in locals().items()}
-    training = ConfigOptions(config, robot, robots, arena, resources, distribution, default_params=False)
+    values = dict(zip(TRAINING_OPTIONS, (config, robot, robots, arena, resources, distribution), strict=True))
+    training = ConfigOptions(**values, default_params=False)
     own = {f.name: given[f.name] for f in fields(TuneRequest) if f.name in given}
     request = TuneRequest(**own, trials=ga_trials, training=training)
     guarded(lambda: tune_and_report(request))
@@ -107,6 +110,13 @@ def check_tune(request: TuneRequest) -> None:
         check_seed("--seed", request.seed)
     if request.per_config:
         check_choice("--grid", request.grid, ("paper",))
+        training = request.training
+        options = [f"--{name}" for name in TRAINING_OPTIONS if getattr(training, name) is not None]
+        if options:
+            raise UsageError(
+                f"{options[0]}: --per-config tunes every cell of --grid {request.grid}; it takes no "
+                f"{', '.join(options)} (those set the one configuration a single GA run trains on)"
+            )
         return
     if request.resume and request.checkpoint is None:
         raise UsageError("--resume needs --checkpoint FILE (the checkpoint of the run to continue)")

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import re
+
 from pydantic import BaseModel, ValidationError
+
+#: A model-level check names its field itself: ``"nests.positions: nest 1 at ..."``.
+_NAMED = re.compile(r"^([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)+): ")
 
 
 class ConfigError(ValueError):
@@ -36,12 +41,29 @@ def _field_range(model: type[BaseModel], loc: tuple) -> str | None:
     return f"allowed {left}, {right}"
 
 
+def _named_by_check(loc: tuple, msg: str) -> tuple[tuple, str] | None:
+    """A model validator's message that starts with the dotted field it refuses (``nests.count: ...``),
+    raised at ``loc`` (the model holding it, or the top): the field's full location and the rest of the
+    message.  The message's first part is the model's own name (``nests``) or the top model's field."""
+    named = _NAMED.match(msg)
+    if named is None:
+        return None
+    parts = tuple(named.group(1).split("."))
+    if loc and loc[-1] != parts[0]:
+        return None
+    return (*loc[:-1], *parts), msg[named.end() :]
+
+
 def format_validation_error(exc: ValidationError, model: type[BaseModel], prefix: str = "") -> str:
     lines = []
     for err in exc.errors():
         loc = tuple(p for p in err["loc"] if p != "__root__")
-        name = prefix + ".".join(str(p) for p in loc) if loc else (prefix.rstrip(".") or model.__name__)
         msg = err["msg"].removeprefix("Value error, ")
+        named = _named_by_check(loc, msg) if err["type"] == "value_error" else None
+        shown = named[0] if named else loc
+        if named:
+            msg = named[1]
+        name = prefix + ".".join(str(p) for p in shown) if shown else (prefix.rstrip(".") or model.__name__)
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         elif "input" in err and not isinstance(err["input"], dict) and err["type"] != "missing":

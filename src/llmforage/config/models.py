@@ -354,13 +354,16 @@ class NestConfig(Frozen):
     def _count_matches(self) -> NestConfig:
         if self.layout == "centre" and self.count != 1:
             raise ValueError(
-                "nests.count: layout 'centre' has exactly 1 nest (use quadrants, grid or custom)"
+                f"nests.count: layout 'centre' has exactly 1 nest (got {self.count}); allowed 1 (or "
+                "layout quadrants, grid or custom)"
             )
         if self.layout == "quadrants" and self.count != 4:
-            raise ValueError("nests.count: layout 'quadrants' has exactly 4 nests")
+            raise ValueError(
+                f"nests.count: layout 'quadrants' has exactly 4 nests (got {self.count}); allowed 4"
+            )
         if self.layout == "grid" and math.isqrt(self.count) ** 2 != self.count:
             raise ValueError(
-                f"nests.count: layout 'grid' needs a square count (1, 4, 9, ...), got {self.count}"
+                f"nests.count: layout 'grid' needs a square count (got {self.count}); allowed 1, 4, 9, ..."
             )
         if self.layout == "custom":
             if len(self.positions) != self.count:
@@ -479,6 +482,32 @@ class SimConfig(Frozen):
                     f"depots inside the forage range [-{forage:g}, {forage:g}] m"
                 )
         return self
+
+    @model_validator(mode="after")
+    def _avoidance_cadence(self) -> SimConfig:
+        # The MPFA's avoidance counts its forward-instead-of-turn spell in control periods, one per tick
+        # (docs/mpfa.md, "The MPFA controller"); the engine refuses any other tick too.
+        if self.mechanics.avoidance == "mpfa":
+            period = self.control_period
+            if abs(period - self.trial.tick) > 1e-9:
+                rate = self.mechanics.control_rate
+                source = (
+                    f"mechanics.control_rate = {rate:g} Hz"
+                    if rate
+                    else f"the {self.robot}'s controller runs at {1.0 / period:g} Hz"
+                )
+                raise ValueError(
+                    f"mechanics.avoidance: 'mpfa' counts its delay in control periods, so trial.tick "
+                    f"(got {self.trial.tick:g} s) must be the control period; allowed trial.tick = "
+                    f"{period:g} s ({source}), or mechanics.control_rate = {1.0 / self.trial.tick:g} Hz"
+                )
+        return self
+
+    @property
+    def control_period(self) -> float:
+        """The reference controller's period, s: 1 / mechanics.control_rate, else the preset's."""
+        rate = self.mechanics.control_rate
+        return self.preset.control_period if rate is None else 1.0 / rate
 
     @property
     def preset(self) -> RobotPreset:
