@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import pytest
 
-from llmforage.config import ConfigError
+from llmforage.config import ConfigError, SimConfig
 from llmforage.config.experiment import load_experiment, parse_experiment
+from llmforage.config.models import MechanicsConfig, NestConfig
 from llmforage.config.presets import paper_grid
+from llmforage.experiments.sweep import experiment_cells
 
 BASE = """
 [experiment]
@@ -185,3 +187,85 @@ def test_relative_paths_resolve_from_the_file(tmp_path):
     path.write_text(BASE.replace('kind = "cpfa"', 'kind = "cpfa"\nparams = "tuned.toml"'))
     loaded = load_experiment(path)
     assert loaded.resolve("tuned.toml") == tmp_path / "sub" / "tuned.toml"
+
+
+MPFA_TABLES = """
+[nests]
+count = 4
+layout = "quadrants"
+arrival_factor = 2.0
+dynamic = true
+
+[nests.depot]
+speed = 0.05
+
+[mechanics]
+switch_period = 5.0
+give_up_period = 5.0
+informed_turn = "mpfa"
+"""
+
+
+def test_nests_mechanics_goal_and_clusters_reach_every_cell():
+    """An experiment's [nests] (with [nests.depot]) and [mechanics] are the configuration's tables of the
+    same names, ``experiment.goal_fraction`` and ``grid.clusters`` its trial.goal_fraction and
+    resources.clusters, in every cell; each cell lays its nests out in its own arena."""
+    text = (
+        BASE.replace("arenas = [6.0]", "arenas = [6.0, 10.0]")
+        .replace("duration = 60.0", "duration = 60.0\ngoal_fraction = 0.88")
+        .replace('distributions = ["random"]', 'distributions = ["clustered"]\nclusters = 6')
+        + MPFA_TABLES
+    )
+    loaded = parse_experiment(text, "exp.toml")
+    cells = experiment_cells(loaded)
+    assert [c.config.arena.size for c in cells] == [6.0, 10.0]
+    for cell in cells:
+        cfg = cell.config
+        assert cfg.nests == loaded.spec.nests and cfg.mechanics == loaded.spec.mechanics
+        assert (cfg.nests.count, cfg.nests.dynamic, cfg.nests.depot.speed) == (4, True, 0.05)
+        assert cfg.nests.depot.pullback == NestConfig().depot.pullback  # the rest: Dynamic_MPFA's
+        assert (cfg.mechanics.switch_period, cfg.mechanics.informed_turn) == (5.0, "mpfa")
+        assert cfg.mechanics.avoidance == MechanicsConfig().avoidance
+        assert (cfg.trial.goal_fraction, cfg.resources.clusters) == (0.88, 6)
+        quarter = cfg.arena.size / 4
+        assert sorted(cfg.nests.centres(cfg.arena.size)) == sorted(
+            (sx * quarter, sy * quarter) for sx in (1, -1) for sy in (1, -1)
+        )
+    # the sections are hashed where they are used, and leave the hash of a cell without them alone
+    plain = experiment_cells(parse_experiment(BASE))[0].config
+    assert (plain.nests, plain.mechanics) == (NestConfig(), MechanicsConfig())
+    assert plain.trial.goal_fraction is None and plain.resources.clusters == 4
+    bare = SimConfig(
+        arena={"size": 6.0},
+        resources={"count": plain.resources.count, "distribution": "random"},
+        trial={"robots": 4, "duration": 60.0},
+    )
+    assert plain.config_hash() == bare.config_hash()
+    first = cells[0].config
+    without = first.model_copy(update={"nests": NestConfig(), "mechanics": MechanicsConfig()})
+    assert first.config_hash() != without.config_hash()
+
+
+@pytest.mark.parametrize(
+    ("tables", "needle"),
+    [
+        ("[nests]\ncounts = 4\n", "nests.counts: unknown key"),
+        ("[nests.depot]\nsped = 0.1\n", "nests.depot.sped: unknown key"),
+        ("[mechanics]\nperiod = 5.0\n", "mechanics.period: unknown key"),
+        ("[mechanics.avoid]\nturn = 1\n", "mechanics.avoid: unknown key"),
+        ("[experiment.nests]\ncount = 4\n", "experiment.nests: unknown key"),
+        ("[grid.nests]\ncount = 4\n", "grid.nests: unknown key"),
+        ('[nests]\ncount = 4\nlayout = "quadrants"\n[nests.depot]\nspeed = 1.5\n', "nests.depot.speed:"),
+        ("[grid]\nclusters = 0\n", "grid.clusters:"),
+    ],
+)
+def test_an_unknown_or_bad_key_inside_the_new_tables_is_refused_by_its_dotted_name(tables, needle):
+    text = BASE + tables if not tables.startswith("[grid]") else BASE.replace("[grid]", tables.strip())
+    with pytest.raises(ConfigError) as info:
+        parse_experiment(text, "exp.toml")
+    assert f"exp.toml: {needle}" in str(info.value), str(info.value)
+
+
+def test_a_bad_goal_fraction_is_refused_by_its_dotted_name():
+    with pytest.raises(ConfigError, match=r"exp.toml: experiment.goal_fraction: .*allowed \(0, 1\]"):
+        parse_experiment(BASE.replace("duration = 60.0", "duration = 60.0\ngoal_fraction = 1.5"), "exp.toml")

@@ -33,6 +33,14 @@ docs/llm-foraging.md, "Experiment protocol").
     latency = "fixed:6.6"
     max_failure_rate = 0.5 # circuit breaker; openai-compatible backends also take response_format
 
+Every cell shares the ``[experiment]`` robot, controller, tick and duration; ``[nests]`` (with
+``[nests.depot]``) and ``[mechanics]`` are the configuration tables of the same names (docs/mpfa.md), and
+``experiment.goal_fraction`` and ``grid.clusters`` set ``trial.goal_fraction`` and ``resources.clusters``:
+
+    [nests]                # four static nests in the quadrant centres of every arena
+    count = 4
+    layout = "quadrants"
+
 A policy may also be ``kind = "replay"`` with ``log = "decisions.jsonl"`` (a decision log that
 ``llmforage run --policy llm --decisions FILE`` wrote, played back on the same seeds and configuration),
 ``kind = "learned"`` with ``weights = "shipped"`` or a weights file that ``llmforage learn`` wrote, or
@@ -57,7 +65,16 @@ from pydantic import AfterValidator, Discriminator, Field, Tag, field_validator,
 
 from llmforage.config.errors import ConfigError
 from llmforage.config.loading import validate
-from llmforage.config.models import DISTRIBUTIONS, MAX_SEED, Frozen, paper_resources
+from llmforage.config.models import (
+    DISTRIBUTIONS,
+    MAX_SEED,
+    Frozen,
+    MechanicsConfig,
+    NestConfig,
+    ResourceConfig,
+    TrialConfig,
+    paper_resources,
+)
 from llmforage.config.named_params import PARAMS_NAMED, check_params_ref
 from llmforage.config.presets import PAPER_ARENAS, PAPER_ROBOTS
 
@@ -75,6 +92,12 @@ class GridSpec(Frozen):
     distributions: list[Literal["clustered", "powerlaw", "random"]] | None = None
     resources: Annotated[int, Field(ge=1, le=1_000_000)] | None = Field(
         None, description="items per cell (default: the paper's count for the arena)"
+    )
+    clusters: int = Field(
+        ResourceConfig.model_fields["clusters"].default,
+        ge=1,
+        le=100_000,
+        description="resources.clusters of every cell (clusters of the clustered distribution)",
     )
 
     @model_validator(mode="after")
@@ -280,6 +303,9 @@ class ExperimentSpec(Frozen):
         + ")",
     )
     batch: int | None = Field(None, ge=1, le=100_000, description="trials per task (default: all of a cell)")
+    goal_fraction: float | None = Field(
+        None, gt=0.0, le=1.0, description=TrialConfig.model_fields["goal_fraction"].description
+    )
 
 
 class Experiment(Frozen):
@@ -288,6 +314,8 @@ class Experiment(Frozen):
     experiment: ExperimentSpec
     grid: GridSpec
     policies: list[PolicySpec] = Field(min_length=1)
+    nests: NestConfig = NestConfig()
+    mechanics: MechanicsConfig = MechanicsConfig()
 
     @model_validator(mode="after")
     def _names(self) -> Experiment:

@@ -30,13 +30,12 @@ from pathlib import Path
 
 from llmforage import __version__
 from llmforage.config import (
-    ArenaConfig,
     ConfigError,
     CPFAParams,
     ResourceConfig,
     SimConfig,
-    TrialConfig,
     load_params,
+    validate,
 )
 from llmforage.config.experiment import LoadedExperiment
 from llmforage.config.named_params import resolve_params, resolve_params_dir
@@ -75,17 +74,25 @@ class SweepSummary:
 
 
 def experiment_cells(loaded: LoadedExperiment) -> list[Cell]:
-    exp = loaded.spec.experiment
+    """Every cell's configuration; one that cannot be (nests outside a cell's arena, a tick the MPFA's
+    avoidance cannot count in) is a ConfigError naming the file, the cell and the field."""
+    spec = loaded.spec
+    exp, grid = spec.experiment, spec.grid
     cells = []
-    for index, (robots, arena, distribution) in enumerate(loaded.spec.grid.cells()):
-        config = SimConfig(
-            robot=exp.robot,
-            controller=exp.controller,
-            arena=ArenaConfig(size=arena),
-            resources=ResourceConfig(count=loaded.spec.grid.resources_for(arena), distribution=distribution),
-            trial=TrialConfig(robots=robots, duration=exp.duration, tick=exp.tick),
-        )
-        cells.append(Cell(index, config))
+    for index, (robots, arena, distribution) in enumerate(grid.cells()):
+        resources = {"count": grid.resources_for(arena), "distribution": distribution}
+        if grid.clusters != ResourceConfig.model_fields["clusters"].default:
+            resources["clusters"] = grid.clusters
+        trial = {"robots": robots, "duration": exp.duration, "tick": exp.tick}
+        if exp.goal_fraction is not None:
+            trial["goal_fraction"] = exp.goal_fraction
+        data = {
+            "robot": exp.robot, "controller": exp.controller, "arena": {"size": arena},
+            "resources": resources, "trial": trial,
+            "nests": spec.nests.model_dump(), "mechanics": spec.mechanics.model_dump(),
+        }  # fmt: skip
+        where = f"{loaded.source}: cell {index} ({robots} robots, {arena:g} m, {distribution})"
+        cells.append(Cell(index, validate(SimConfig, data, where)))
     return cells
 
 
