@@ -26,18 +26,38 @@ def emit(value: Any, as_json: bool, printer: Callable[[Any], None], **dumps: Any
 
 
 def print_run(result, console: Console = out) -> None:
+    """Deposits per trial and their mean; with several nests each nest's deposits, with a goal
+    (``trial.goal_fraction``) when each trial reached it."""
+    s = result.summary()
+    by_nest, goal = "deposits_by_nest_mean" in s, s.get("goal")
     table = Table(title=escape(f"{result.policy} on {result.config.label()} ({result.config.robot})"))
     table.add_column("trial", justify="right")
     table.add_column("seed", justify="right")
     table.add_column("deposited", justify="right")
+    if by_nest:
+        table.add_column("by nest", justify="right")
+    if goal:
+        table.add_column(f"deposit {goal['deposits']} at", justify="right")
     for i, t in enumerate(result.trials):
-        table.add_row(str(i), str(t.seed), str(t.deposited))
+        row = [str(i), str(t.seed), str(t.deposited)]
+        if by_nest:
+            row.append(" / ".join(map(str, t.nest["deposits_by_nest"])))
+        if goal:
+            row.append("not reached" if t.goal_time is None else f"{t.goal_time:.1f} s")
+        table.add_row(*row)
     console.print(table)
-    s = result.summary()
     console.print(
         f"deposited: mean {s['mean']:.2f} ± {s['sd']:.2f} (sd), n = {s['n']}, "
         f"min {s['min']}, max {s['max']}; wall {result.wall_time_s:.1f} s"
     )
+    lines = []
+    if by_nest:
+        means = " / ".join(f"{m:.2f}" for m in s["deposits_by_nest_mean"])
+        lines.append(f"deposited by nest (0 to {len(s['deposits_by_nest_mean']) - 1}): mean {means}")
+    if goal:
+        lines.append(goal_line(goal, s["n"]))
+    for line in lines:  # one line each, however narrow the terminal
+        console.print(line, markup=False, highlight=False, soft_wrap=True)
     stopped = result.extra.get("interrupted")
     if stopped:
         console.print(
@@ -48,6 +68,17 @@ def print_run(result, console: Console = out) -> None:
         )
     if result.llm:
         print_llm_metrics(result.llm, console)
+
+
+def goal_line(goal: dict[str, Any], trials: int) -> str:
+    """``trial.goal_fraction``'s line of a run: how many trials reached it, and when."""
+    head = (
+        f"goal ({goal['fraction'] * 100:g} % of the items, deposit {goal['deposits']}): reached in "
+        f"{goal['reached']} of {trials} trials"
+    )
+    if not goal["reached"]:
+        return head
+    return f"{head}, mean {goal['time_mean']:.1f} s ({goal['time_min']:.1f} to {goal['time_max']:.1f} s)"
 
 
 #: The measures ``run --profile`` prints (the JSON carries every measure of engine.profile).

@@ -282,6 +282,12 @@ class TrialConfig(Frozen):
         "0.88, 338 of 384); the trial still runs its duration",
     )
 
+    def goal_deposits(self, items: int) -> int | None:
+        """The deposit whose time ``goal_fraction`` records, of a trial of ``items`` items (None: no goal)."""
+        if self.goal_fraction is None:
+            return None
+        return math.ceil(self.goal_fraction * items - 1e-9)
+
     @field_validator("tick")
     @classmethod
     def _tick_divides_check(cls, tick: float) -> float:

@@ -68,15 +68,34 @@ class RunResult:
     def deposited(self) -> list[int]:
         return [t.deposited for t in self.trials]
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, Any]:
+        """Deposits per trial: n, mean, sd, min, max; with several nests ``deposits_by_nest_mean`` (per nest,
+        in nest order); with ``trial.goal_fraction``, ``goal``: the deposits that make it, in how many trials
+        they were reached, and when (mean, min, max over those trials; None where none reached it)."""
         d = self.deposited
-        return {
+        out: dict[str, Any] = {
             "n": len(d),
             "mean": float(statistics.fmean(d)),
             "sd": float(statistics.stdev(d)) if len(d) > 1 else 0.0,
             "min": int(min(d)),
             "max": int(max(d)),
         }
+        if self.config.nests.count > 1:
+            by_nest = [t.nest["deposits_by_nest"] for t in self.trials]
+            out["deposits_by_nest_mean"] = [float(statistics.fmean(n)) for n in zip(*by_nest, strict=True)]
+        fraction = self.config.trial.goal_fraction
+        if fraction is not None:
+            items = max(t.deposited + t.remaining + t.carried for t in self.trials)
+            times = [t.goal_time for t in self.trials if t.goal_time is not None]
+            out["goal"] = {
+                "fraction": fraction,
+                "deposits": self.config.trial.goal_deposits(items),
+                "reached": len(times),
+                "time_mean": float(statistics.fmean(times)) if times else None,
+                "time_min": min(times) if times else None,
+                "time_max": max(times) if times else None,
+            }
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         out = {

@@ -2,7 +2,8 @@
 
 Tables: ``meta`` (the experiment file's text and sha256, package and engine versions), ``cells``, ``tasks``
 (a batch of trials of one cell and policy, with its status and error), ``trials`` (one row per cell, policy
-and seed: deposits, items left, the deposit times, the behaviour profile, wall time, status, error),
+and seed: deposits, items left, the deposit times, when the goal was reached, the deposits per nest, the
+behaviour profile, wall time, status, error),
 ``decisions`` (every LLM decision of a trial), ``llm_metrics`` (per task) and ``llm_cache`` (model answers,
 engine-independent, keyed as :mod:`llmforage.llm.cache` says).
 
@@ -23,7 +24,9 @@ from typing import Any
 
 from llmforage.llm.cache import read_journal
 
-SCHEMA_VERSION = 1
+#: 2: ``trials`` gained ``goal_time`` and ``deposits_by_nest``; a version-1 store reads as before (the two
+#: are None) and gets the columns when a sweep next writes to it.
+SCHEMA_VERSION = 2
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -41,7 +44,7 @@ CREATE TABLE IF NOT EXISTS trials (
     seed INTEGER NOT NULL, task TEXT NOT NULL, status TEXT NOT NULL, config_hash TEXT,
     deposited INTEGER, remaining INTEGER, carried INTEGER, items INTEGER, duration REAL,
     pheromones_laid INTEGER, infeasible INTEGER, requests INTEGER, deposit_times TEXT, profile TEXT,
-    wall_s REAL, error TEXT, UNIQUE (cell, policy, seed)
+    wall_s REAL, error TEXT, goal_time REAL, deposits_by_nest TEXT, UNIQUE (cell, policy, seed)
 );
 CREATE TABLE IF NOT EXISTS decisions (
     id INTEGER PRIMARY KEY, trial_id INTEGER NOT NULL REFERENCES trials(id) ON DELETE CASCADE,
@@ -63,8 +66,12 @@ CREATE INDEX IF NOT EXISTS decisions_trial ON decisions (trial_id);
 
 TRIAL_FIELDS = (
     "config_hash", "deposited", "remaining", "carried", "items", "duration", "pheromones_laid",
-    "infeasible", "requests", "deposit_times", "profile", "wall_s", "error",
+    "infeasible", "requests", "deposit_times", "profile", "wall_s", "error", "goal_time", "deposits_by_nest",
 )  # fmt: skip
+#: Columns of ``trials`` added after version 1, with their SQL types (None in the rows of an older store).
+ADDED_TRIAL_COLUMNS = (("goal_time", "REAL"), ("deposits_by_nest", "TEXT"))
+#: ``trials`` columns stored as JSON.
+JSON_TRIAL_FIELDS = ("deposit_times", "profile", "deposits_by_nest")
 DECISION_FIELDS = (
     "robot", "decision_index", "sim_time", "event", "robot_id", "prompt_version", "prompt", "raw_answer",
     "action", "rationale", "fallback", "infeasible", "latency_s", "wait_s", "pheromone", "tokens_in",
@@ -86,6 +93,21 @@ class ResultsStore:
         self.db.execute("PRAGMA synchronous=NORMAL")
         self.db.execute("PRAGMA foreign_keys=ON")
         self.db.executescript(SCHEMA)
+        self._current = False
+
+    def upgrade(self) -> None:
+        """Add the columns added since to a store an older version made, before anything is written to it
+        (reading one needs none of them)."""
+        if self._current:
+            return
+        have = {row["name"] for row in self.db.execute("PRAGMA table_info(trials)")}
+        missing = [(name, kind) for name, kind in ADDED_TRIAL_COLUMNS if name not in have]
+        if missing:
+            with self.transaction() as db:
+                for name, kind in missing:
+                    db.execute(f"ALTER TABLE trials ADD COLUMN {name} {kind}")
+                db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
+        self._current = True
 
     @classmethod
     def open_existing(cls, path: str | Path) -> ResultsStore:
@@ -133,6 +155,7 @@ class ResultsStore:
                         f"this run {meta[key][:12]}); run with --new to start a new store (the old one is "
                         "kept beside it)"
                     )
+            self.upgrade()  # the same experiment and engine: the sweep goes on writing here
             return False
         with self.transaction() as db:
             db.executemany(
@@ -192,6 +215,7 @@ class ResultsStore:
     # -- writing a finished task --------------------------------------------------------------------
     def write_task(self, result: Any) -> None:
         """Everything one task produced, in one transaction (see experiments.tasks.TaskResult)."""
+        self.upgrade()
         with self.transaction() as db:
             db.execute(
                 "INSERT INTO tasks (task, cell, policy, seeds, status, error, wall_s, attempts, finished) "
@@ -240,7 +264,8 @@ class ResultsStore:
 
     # -- reading ------------------------------------------------------------------------------------
     def trial_rows(self, status: str | None = "ok") -> list[dict[str, Any]]:
-        """Tidy rows, one per trial: policy, distribution, robots, arena, resources, seed, deposited, ..."""
+        """Tidy rows, one per trial: policy, distribution, robots, arena, resources, seed, deposited, ...
+        (``goal_time`` and ``deposits_by_nest`` None in a store older than them)."""
         where = "" if status is None else "WHERE t.status = ?"
         args = () if status is None else (status,)
         rows = self.db.execute(
@@ -250,8 +275,8 @@ class ResultsStore:
         )
         out = []
         for r in rows:
-            row = dict(r)
-            for key in ("deposit_times", "profile"):
+            row = {**dict.fromkeys(name for name, _ in ADDED_TRIAL_COLUMNS), **dict(r)}
+            for key in JSON_TRIAL_FIELDS:
                 row[key] = json.loads(row[key]) if row[key] else None
             out.append(row)
         return out

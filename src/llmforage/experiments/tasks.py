@@ -88,6 +88,8 @@ def _trial_row(sim: Simulation, b: int, seconds: float) -> dict[str, Any]:
         "infeasible": result.infeasible,
         "requests": result.requests,
         "deposit_times": [round(float(t), 1) for t in np.sort(times)],
+        "goal_time": result.goal_time,
+        "deposits_by_nest": result.nest["deposits_by_nest"],
         "profile": trial_profile(sim.robots[b, :n], sim.trials[b], seconds, result.nest),
         "decisions": [],
     }
