@@ -232,3 +232,43 @@ def test_one_nest_at_the_origin_is_the_cpfa():
     ra, rb = a.run(CPFAPolicy())[0], b.run(CPFAPolicy())[0]
     assert ra.deposited == rb.deposited
     assert a.robots.tobytes() == b.robots.tobytes()
+
+
+def test_the_scaling_command_draws_the_curve_of_its_runs(tmp_path):
+    import json as _json
+
+    from typer.testing import CliRunner
+
+    from llmforage.cli import app
+
+    out = tmp_path / "scaling"
+    args = [
+        "scaling",
+        "--sizes",
+        "24,96",
+        "--trials",
+        "2",
+        "--duration",
+        "30",
+        "--seed",
+        "4",
+        "--out",
+        str(out),
+    ]
+    result = CliRunner().invoke(app, [*args, "--json"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    curve = _json.loads((out / "scaling.json").read_text())
+    assert (out / "scaling.png").stat().st_size > 10_000
+    for variant, points in curve["curves"].items():
+        for point in points:
+            rates = [d / point["robots"] / 0.5 for d in point["deposits"]]
+            assert point["per_robot_per_min_mean"] == pytest.approx(float(np.mean(rates)))
+            assert point["seeds"] == [4, 5]
+        assert curve["largest_vs_24"][variant] == pytest.approx(
+            points[1]["per_robot_per_min_mean"] / points[0]["per_robot_per_min_mean"]
+        )
+    assert [p["nests"] for p in curve["curves"]["dynamic_MPFA"]] == [4, 16]
+    assert [p["nests"] for p in curve["curves"]["CPFA"]] == [1, 1]
+    assert [p["arena_m"] for p in curve["curves"]["CPFA"]] == [10.0, 20.0]
+    bad = CliRunner().invoke(app, ["scaling", "--variants", "MPFX", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "--variants" in bad.output and not (tmp_path / "x").exists()

@@ -105,7 +105,7 @@ MPFA_GOAL_FRACTION = 0.88
 
 def mpfa_reference() -> dict[str, Any]:
     """data/mpfa_reference.json: per variant and distribution, the parameters and the recorded minutes."""
-    return json.loads(resources.files("llmforage.data").joinpath("mpfa_reference.json").read_text())
+    return json.loads(resources.files("llmforage").joinpath("data/mpfa_reference.json").read_text())
 
 
 def mpfa_params(variant: str, distribution: str) -> CPFAParams:
