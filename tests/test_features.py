@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from llmforage.config import paper_training_cell
+from llmforage.config import SimConfig, paper_training_cell
 from llmforage.decisions import observations_from_batch
 from llmforage.decisions.features import (
     FEATURES,
@@ -21,10 +21,11 @@ from llmforage.experiments.runner import prepare_config
 from llmforage.policies.rules import RulesPolicy
 
 
-def recorded_batches(seconds: float = 400.0):
+def recorded_batches(seconds: float = 400.0, cfg: SimConfig | None = None, seeds: tuple[int, ...] = (11, 12)):
+    """The decision batches of rules-driven trials of ``cfg`` (the paper's training cell of ``seconds``)."""
     policy = RulesPolicy()
-    cfg = prepare_config(paper_training_cell(duration=seconds), policy)
-    sim = Simulation([cfg] * 2, [11, 12])
+    cfg = prepare_config(cfg or paper_training_cell(duration=seconds), policy)
+    sim = Simulation([cfg] * len(seeds), list(seeds))
     batches = []
     while not sim.done:
         batch = sim.advance()

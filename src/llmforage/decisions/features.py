@@ -15,7 +15,7 @@ Layout (``FEATURES``, index: name):
  4  state_searching             1 when ``current_state`` is SEARCHING (starvation), else 0
  5  state_returning             1 when ``current_state`` is RETURNING (the nest events)
  6  sim_time_sec                simulated seconds
- 7  x                           ``position`` (m, arena centre = nest at the origin)
+ 7  x                           ``position`` (m), from the nest the robot serves (below)
  8  y
  9  resource_density            the CPFA count c near the last pickup (0 before the first pickup)
 10  active_pheromone_count      active waypoints at the nest (also the prompt's ``pheromones.count``)
@@ -31,6 +31,14 @@ Layout (``FEATURES``, index: name):
 20  pheromone_strongest_x       0 when absent
 21  pheromone_strongest_y
 ==  ==========================  ========================================================================
+
+Positions (x, y, the last pickup, the strongest waypoint) are measured from the nest the robot serves
+(``DecisionBatch.nest_x``, ``nest_y``; docs/mpfa.md, "Which nest a robot serves"): the shipped weights were
+trained with one nest at the origin, where the nest's frame is the arena's, so with several nests a robot
+sees its own nest where it learned the nest to be, and the sites and trails it can use (its nest's) at
+their offsets from it.  With the one nest at the origin every value is the arena coordinate of before, bit
+for bit (x - 0.0 is x); distances (the nearest waypoint) do not depend on the frame.  The layout, and so
+``LAYOUT_ID``, is unchanged.
 
 The mask has one entry per :class:`~llmforage.engine.codes.Action` (its code is the index): 1 for the
 actions the prompt's ``allowed_actions`` lists under the same whitelist.  Values are exact (the prompt
@@ -100,6 +108,7 @@ def feature_matrix(batch: DecisionBatch) -> np.ndarray:
     count = batch.pheromone_count.astype(np.int64)
     has_pher = count > 0
     strongest_known = has_pher & ~np.isnan(batch.pheromone_strongest_x)
+    nest_x, nest_y = batch.nest_x, batch.nest_y  # the served nest: positions are measured from it
     out[:, INDEX["robot"]] = batch.robot
     out[:, INDEX["event_post_deposit"]] = event == int(Event.POST_DEPOSIT_DECISION)
     out[:, INDEX["event_central_zone"]] = event == int(Event.CENTRAL_ZONE_ARRIVAL_DECISION)
@@ -107,25 +116,25 @@ def feature_matrix(batch: DecisionBatch) -> np.ndarray:
     out[:, INDEX["state_searching"]] = starving
     out[:, INDEX["state_returning"]] = ~starving
     out[:, INDEX["sim_time_sec"]] = batch.time
-    out[:, INDEX["x"]] = batch.x
-    out[:, INDEX["y"]] = batch.y
+    out[:, INDEX["x"]] = batch.x - nest_x
+    out[:, INDEX["y"]] = batch.y - nest_y
     out[:, INDEX["resource_density"]] = batch.density
     out[:, INDEX["active_pheromone_count"]] = count
     out[:, INDEX["seconds_since_last_pickup"]] = batch.since_pickup
     out[:, INDEX["has_elapsed_search"]] = starving
     out[:, INDEX["elapsed_search_sec"]] = np.where(starving, batch.search_elapsed, 0.0)
     out[:, INDEX["has_last_pickup"]] = has_site
-    out[:, INDEX["last_pickup_x"]] = np.where(has_site, _zero_nan(batch.site_x), 0.0)
-    out[:, INDEX["last_pickup_y"]] = np.where(has_site, _zero_nan(batch.site_y), 0.0)
+    out[:, INDEX["last_pickup_x"]] = np.where(has_site, _zero_nan(batch.site_x - nest_x), 0.0)
+    out[:, INDEX["last_pickup_y"]] = np.where(has_site, _zero_nan(batch.site_y - nest_y), 0.0)
     nearest = _zero_nan(batch.pheromone_nearest)
     out[:, INDEX["has_pheromone"]] = has_pher
     out[:, INDEX["pheromone_nearest_distance"]] = np.where(has_pher, nearest, 0.0)
     out[:, INDEX["pheromone_strongest_weight"]] = np.where(has_pher, batch.pheromone_strongest, 0.0)
     out[:, INDEX["pheromone_strongest_x"]] = np.where(
-        strongest_known, _zero_nan(batch.pheromone_strongest_x), 0.0
+        strongest_known, _zero_nan(batch.pheromone_strongest_x - nest_x), 0.0
     )
     out[:, INDEX["pheromone_strongest_y"]] = np.where(
-        strongest_known, _zero_nan(batch.pheromone_strongest_y), 0.0
+        strongest_known, _zero_nan(batch.pheromone_strongest_y - nest_y), 0.0
     )
     return out.astype(np.float32)
 

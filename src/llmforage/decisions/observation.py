@@ -4,6 +4,9 @@ docs/llm-foraging.md, "Prompt": the prompt is a JSON object of the robot's *loca
 ``robot_id``, ``event_type``, ``current_state``, ``sim_time_sec``, ``position``, ``resource_density``,
 ``active_pheromone_count``, ``allowed_actions`` -- plus the elapsed time since the last pickup (the elapsed
 search time for starvation), the last pickup location and a summary of the active pheromone waypoints.
+With several nests (docs/mpfa.md, "Which nest a robot serves") it also says which nest the robot serves,
+where that nest is now and how far the robot is from it (``nest``); with the one nest at the origin the
+observation is the paper's, unchanged.
 Everything here is read from one row of a :class:`~llmforage.engine.requests.DecisionBatch`, which the
 engine already restricts to what a robot may know, so an observation can never carry another robot's state.
 """
@@ -54,6 +57,32 @@ class PheromoneSummary:
 
 
 @dataclass(frozen=True)
+class NestInfo:
+    """The nest a robot serves (docs/mpfa.md, "Which nest a robot serves"): the nest nearest it at its
+    last pickup or give-up, where it deposits and whose pheromone list and fidelity table it uses."""
+
+    index: int  # the nest's index in its trial, 0 .. count - 1
+    count: int  # nests in the robot's trial
+    position: Point  # where the nest is now (a dynamic depot moves)
+    distance: float  # metres from the robot to that nest
+
+    def rounded(self) -> dict[str, Any]:
+        return {
+            "index": self.index,
+            "count": self.count,
+            "position": self.position.rounded(),
+            "distance": round(self.distance, PROMPT_DECIMALS),
+        }
+
+
+def shows_nest(n_nests: int, nest_x: float, nest_y: float) -> bool:
+    """Whether an observation names the robot's nest: when its trial has several, or its one nest is not
+    at the origin (a custom position, a dynamic depot that moved), where the paper's "the nest is at (0, 0)"
+    would be false.  The one nest at the origin keeps the paper's observation, field for field."""
+    return n_nests > 1 or nest_x != 0.0 or nest_y != 0.0
+
+
+@dataclass(frozen=True)
 class Observation:
     """A robot's local state at one decision point; exact values (rounding happens in ``prompt_dict``)."""
 
@@ -72,6 +101,7 @@ class Observation:
     elapsed_search_sec: float | None  # only for SEARCH_STARVATION_DECISION
     last_pickup_location: Point | None
     pheromones: PheromoneSummary
+    nest: NestInfo | None = None  # the nest it serves (``shows_nest``); None: the one nest at the origin
 
     def prompt_dict(self) -> dict[str, Any]:
         """The JSON body a model sees: paper field names first, numbers rounded to 2 decimals."""
@@ -99,6 +129,8 @@ class Observation:
             "strongest_weight": round(self.pheromones.strongest_weight, PROMPT_DECIMALS),
             "strongest_position": None if strongest is None else strongest.rounded(),
         }
+        if self.nest is not None:
+            body["nest"] = self.nest.rounded()
         return body
 
 
@@ -188,6 +220,10 @@ def observations_from_batch(batch: DecisionBatch, whitelist: str = "paper") -> l
             "pheromone_strongest",
             "pheromone_strongest_x",
             "pheromone_strongest_y",
+            "nest",
+            "nest_x",
+            "nest_y",
+            "n_nests",
         )
     }
     observations = []
@@ -197,6 +233,14 @@ def observations_from_batch(batch: DecisionBatch, whitelist: str = "paper") -> l
         count = int(c["pheromone_count"])
         strongest_x = _finite_or_none(c["pheromone_strongest_x"])
         has_strongest = count > 0 and strongest_x is not None
+        nest = None
+        if shows_nest(c["n_nests"], c["nest_x"], c["nest_y"]):
+            nest = NestInfo(
+                index=c["nest"],
+                count=c["n_nests"],
+                position=Point(c["nest_x"], c["nest_y"]),
+                distance=math.hypot(c["x"] - c["nest_x"], c["y"] - c["nest_y"]),
+            )
         observations.append(
             Observation(
                 robot_id=robot_id(c["robot"]),
@@ -223,6 +267,7 @@ def observations_from_batch(batch: DecisionBatch, whitelist: str = "paper") -> l
                         Point(strongest_x, c["pheromone_strongest_y"]) if has_strongest else None
                     ),
                 ),
+                nest=nest,
             )
         )
     return observations

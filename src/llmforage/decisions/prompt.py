@@ -13,6 +13,14 @@ Two released forms:
     allowed actions as one-letter options (``CHOICE_LETTERS``); the answer is the letter, which a backend
     that reads token probabilities scores directly (one forward pass per decision, about 35 new tokens
     instead of 200).  Only for such backends: an API model would have to answer in JSON.
+
+Several nests (docs/mpfa.md, "Which nest a robot serves"): where an observation names the robot's nest
+(``Observation.nest``: the trial has several nests, or its one nest is away from the origin), each version
+is sent in its several-nest form (``NEST_SYSTEM_PROMPTS``, under the same version name): the same text, where
+"the nest" is the nest the robot serves -- the nearest one at its last pickup or give-up, the one a
+central-zone arrival reaches, whose pheromones and fidelity site the robot sees -- and the user message
+says which nest that is, where it lies and how far the robot is from it.  The answer and the options are
+the same.  The one nest at the origin gets the text and message of before, word for word.
 """
 
 from __future__ import annotations
@@ -84,6 +92,29 @@ _SYSTEM_PROMPT_V2_COMPACT = (
 #: Every released version's text; never edit a released entry, add a new version instead.
 SYSTEM_PROMPTS: dict[str, str] = {"v1": _SYSTEM_PROMPT_V1, COMPACT_VERSION: _SYSTEM_PROMPT_V2_COMPACT}
 
+_ORIGIN_SENTENCE = "Distances are metres, times simulated seconds, the nest is at (0, 0)."
+_NESTS_V1 = """\
+Distances are metres, times simulated seconds; positions are arena coordinates, the arena centre is (0, 0).
+
+Nests: the team forages for nest.count nests (a deposit at any of them counts). Your robot serves one of \
+them, nest.index: the nest nearest it at its last pickup or give-up. "The nest" above \
+always means that nest: your robot carries its finds there, CENTRAL_ZONE_ARRIVAL_DECISION is its arrival \
+there, RETURN_FOR_INFO returns there, and the pheromone waypoints and the remembered pickup location you \
+see are that nest's. nest.position is where that nest is now, nest.distance how far your robot is from it."""
+_NESTS_V2_COMPACT = (
+    "\nThere may be several nests. You serve the one nearest you at your last pickup or give-up: you deliver "
+    "and return there, and the trails and the last site you see are that nest's."
+)
+
+#: Each released version's several-nest form (the module docstring), under the version's name; never edit
+#: a released entry either.
+NEST_SYSTEM_PROMPTS: dict[str, str] = {
+    "v1": _SYSTEM_PROMPT_V1.replace("back to the central nest", "back to the nest").replace(
+        _ORIGIN_SENTENCE, _NESTS_V1
+    ),
+    COMPACT_VERSION: _SYSTEM_PROMPT_V2_COMPACT + _NESTS_V2_COMPACT,
+}
+
 SYSTEM_PROMPT = SYSTEM_PROMPTS[SYSTEM_PROMPT_VERSION]
 
 _EVENT_TEXT = {
@@ -101,6 +132,12 @@ def compact_user_message(observation: Observation) -> str:
     """The same facts in short sentences, then the allowed options as letters (``v2-compact``)."""
     o = observation
     parts = []
+    if o.nest is not None:
+        n = o.nest
+        parts.append(
+            f"You serve nest {n.index} of {n.count}, at ({n.position.x:.1f}, {n.position.y:.1f}), "
+            f"{n.distance:.1f} m away."
+        )
     if o.elapsed_search_sec is not None:
         parts.append(f"Searched {o.elapsed_search_sec:.0f} s without food.")
     else:
@@ -128,9 +165,11 @@ def choice_labels(version: str, allowed: tuple[str, ...]) -> tuple[str, ...] | N
 
 
 def build_prompt(observation: Observation, version: str = SYSTEM_PROMPT_VERSION) -> tuple[str, str]:
-    """``(system, user)`` strings for one decision."""
+    """``(system, user)`` strings for one decision; the version's several-nest form where the observation
+    names the robot's nest."""
+    texts = SYSTEM_PROMPTS if observation.nest is None else NEST_SYSTEM_PROMPTS
     try:
-        system = SYSTEM_PROMPTS[version]
+        system = texts[version]
     except KeyError:
         raise ValueError(
             f"unknown system prompt version {version!r}; known: {sorted(SYSTEM_PROMPTS)}"

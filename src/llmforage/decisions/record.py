@@ -43,9 +43,15 @@ class DecisionRecord:
     model: str
     error: str | None = None  # the failure's message when fallback is set
     cached: bool = False  # the answer came from the answer cache (no call was made)
+    # the nest the robot served where its observation named one (several nests, docs/mpfa.md); None with the
+    # one nest at the origin, whose records keep the form of before (to_dict leaves the field out)
+    nest: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        row = asdict(self)
+        if row["nest"] is None:
+            del row["nest"]
+        return row
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> DecisionRecord:
@@ -75,6 +81,7 @@ _SECONDS = ("sim_time", "latency_s", "wait_s")
 _TEXTS = ("robot_id", "prompt_version", "prompt", "rationale", "backend", "model")
 _OPTIONAL_TEXTS = ("raw_answer", "error")
 _FLAGS = ("infeasible", "cached")
+_OPTIONAL_COUNTS = ("nest",)
 
 
 def _check_field(name: str, value: Any) -> None:
@@ -107,6 +114,9 @@ def _check_field(name: str, value: Any) -> None:
     elif name in _TEXTS:
         if not isinstance(value, str):
             raise bad("a string")
+    elif name in _OPTIONAL_COUNTS:
+        if value is not None and (not is_int or value < 0):
+            raise bad("null or an integer >= 0")
     elif name in _OPTIONAL_TEXTS:
         if value is not None and not isinstance(value, str):
             raise bad("null or a string")

@@ -16,7 +16,9 @@ import numpy as np
 from llmforage.engine.codes import Event
 from llmforage.engine.requests import DecisionBatch
 
-#: Column -> (dtype, default). Coordinates are metres from the nest at the arena centre.
+#: Column -> (dtype, default). Coordinates are metres from the arena centre; the robot serves nest 0 of 1 at
+#: the centre unless ``nest``, ``nest_x``, ``nest_y`` and ``n_nests`` say otherwise (docs/mpfa.md, "Which
+#: nest a robot serves").
 ROW_DEFAULTS: dict[str, tuple[Any, Any]] = {
     "trial": (np.int64, 0),
     "robot": (np.int64, 0),
@@ -44,6 +46,10 @@ ROW_DEFAULTS: dict[str, tuple[Any, Any]] = {
     "p_r": (np.float64, 0.001),
     "lambda_sf": (np.float64, 4.27),
     "seeds": (np.int64, 7),
+    "nest": (np.int64, 0),
+    "nest_x": (np.float64, 0.0),
+    "nest_y": (np.float64, 0.0),
+    "n_nests": (np.int64, 1),
 }
 
 

@@ -451,6 +451,7 @@ class LLMPolicy:
             model=self.model,
             error=outcome.error,
             cached=cached,
+            nest=None if observation.nest is None else observation.nest.index,
         )
 
 
