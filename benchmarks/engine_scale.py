@@ -2,8 +2,9 @@
 
 One trial each of 6, 60, 600 and 6,000 foot-bots at the CPFAExample density (arena 10 * sqrt(N / 6) m,
 256 * N / 6 powerlaw items, CPFAExample parameters, CPFA cascade policy, tick 0.1 s) and the 10,000-robot
-trial on 50 x 50 m with 10,000 powerlaw items (the ``swarm-10k`` preset; its first ``--duration``
-seconds, the densest, as the target, and a ``--long`` trial too), on 1 thread and on every thread numba
+trial around one nest on 50 x 50 m with 10,000 powerlaw items (``one-nest-10k``, the ``swarm-10k`` preset
+before it got depots; its first ``--duration`` seconds, the densest, as the target, and a ``--long`` trial
+too), on 1 thread and on every thread numba
 has (2 here).  Compilation is excluded (a warm-up first), layout construction is reported
 apart, and each small case is repeated until it has run for at least ``--min-wall`` seconds.  The per-robot
 cost ratio compares the 6,000- and 60-robot trials on the same thread count.  Prints one JSON object.
@@ -21,7 +22,7 @@ import time
 import numba
 
 from llmforage.config import SimConfig
-from llmforage.config.presets import constant_density_swarm, swarm_preset
+from llmforage.config.presets import constant_density_swarm, swarm
 from llmforage.engine.sim import Simulation, kernel_choice
 from llmforage.policies.cpfa import CPFAPolicy
 
@@ -70,9 +71,9 @@ def main() -> None:
     args = parser.parse_args()
     most = numba.get_num_threads()
     cfgs = {f"{n} robots": constant_density_swarm(n, duration=args.duration) for n in (6, 60, 600, 6000)}
-    cfgs["swarm-10k"] = swarm_preset("swarm-10k", duration=args.duration)
+    cfgs["one-nest-10k"] = swarm(10_000, 50.0, 10_000, duration=args.duration)
     # the first minutes are the densest (the swarm leaves its start grid); a longer trial spreads out
-    cfgs[f"swarm-10k {args.long:g} s"] = swarm_preset("swarm-10k", duration=args.long)
+    cfgs[f"one-nest-10k {args.long:g} s"] = swarm(10_000, 50.0, 10_000, duration=args.long)
     # warm-up: compile every kernel (serial, trials in parallel, robots in parallel)
     for warm in (constant_density_swarm(6, duration=5.0), constant_density_swarm(600, duration=1.0)):
         for threads in sorted({1, most}):
@@ -88,7 +89,7 @@ def main() -> None:
         )
         for t in sorted({1, most})
     }
-    big = by["swarm-10k", most]["robot_sim_seconds_per_wall_second"]
+    big = by["one-nest-10k", most]["robot_sim_seconds_per_wall_second"]
     print(
         json.dumps(
             {
@@ -97,14 +98,14 @@ def main() -> None:
                 "numba_threads": most,
                 "cases": cases,
                 "per_robot_cost_6000_vs_60": ratio,
-                "swarm_10k_robot_s_per_wall_s": big,
-                f"swarm_10k_{args.long:g}s_robot_s_per_wall_s": by[f"swarm-10k {args.long:g} s", most][
+                "one_nest_10k_robot_s_per_wall_s": big,
+                f"one_nest_10k_{args.long:g}s_robot_s_per_wall_s": by[f"one-nest-10k {args.long:g} s", most][
                     "robot_sim_seconds_per_wall_second"
                 ],
-                "swarm_10k_target_300k_met": big >= 300_000,
+                "one_nest_10k_target_300k_met": big >= 300_000,
                 "per_robot_cost_within_2x": all(v <= 2.0 for v in ratio.values()),
-                "speedup_2_threads_swarm_10k": round(
-                    big / by["swarm-10k", 1]["robot_sim_seconds_per_wall_second"], 3
+                "speedup_2_threads_one_nest_10k": round(
+                    big / by["one-nest-10k", 1]["robot_sim_seconds_per_wall_second"], 3
                 ),
                 "density": "arena 10 * sqrt(N / 6) m, 256 * N / 6 powerlaw items, CPFAExample parameters",
             },

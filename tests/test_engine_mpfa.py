@@ -140,20 +140,18 @@ def test_depots_move_at_their_speed_towards_their_robots_finds(dynamic_run):
         assert np.all(np.abs(track) <= lim + 1e-5)
 
 
-def _kernel_nests(n):
-    nests = np.zeros((1, n), dtype=S.NEST)
-    return nests
+def _kernel_case(n_nests, n_robots=0):
+    """A dynamic-depot trial's constants, trial record and nests for calling a kernel directly."""
+    c = make_consts(four_nests(dynamic=True), 1 / 32, 16)[0]
+    tr = np.zeros(1, dtype=S.TRIAL)
+    tr["n_nests"] = n_nests
+    tr["n_robots"] = n_robots
+    tr["forage"] = 4.915
+    return c, tr, np.zeros((1, n_nests), dtype=S.NEST)
 
 
 def test_the_depot_target_is_the_pulled_back_density_weighted_centroid():
-    cfg = four_nests(dynamic=True)
-    c = make_consts(cfg, 1 / 32, 16)[0]
-    tr = np.zeros(1, dtype=S.TRIAL)
-    tr["n_nests"] = 2
-    tr["n_robots"] = 3
-    tr["forage"] = 4.915
-    tr["lambda_d"] = 0.0
-    nests = _kernel_nests(2)
+    c, tr, nests = _kernel_case(2, 3)
     nests["x"][0] = [2.5, -2.5]
     nests["y"][0] = [2.5, -2.5]
     nests["due"][0] = [1, 0]
@@ -183,12 +181,7 @@ def test_the_depot_target_is_the_pulled_back_density_weighted_centroid():
 
 
 def test_an_idle_depot_drifts_after_two_whole_minutes():
-    cfg = four_nests(dynamic=True)
-    c = make_consts(cfg, 1 / 32, 16)[0]
-    tr = np.zeros(1, dtype=S.TRIAL)
-    tr["n_nests"] = 1
-    tr["forage"] = 4.915
-    nests = _kernel_nests(1)
+    c, tr, nests = _kernel_case(1)
     nests["x"] = nests["tx"] = 4.0
     nests["y"] = nests["ty"] = -4.0
     rng = np.array([[12345]], dtype=np.uint64)
