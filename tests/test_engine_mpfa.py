@@ -265,3 +265,25 @@ def test_the_scaling_command_draws_the_curve_of_its_runs(tmp_path):
     assert [p["arena_m"] for p in curve["curves"]["CPFA"]] == [10.0, 20.0]
     bad = CliRunner().invoke(app, ["scaling", "--variants", "MPFX", "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "--variants" in bad.output and not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("controller", ["reference", "continuous"])
+def test_both_controllers_and_the_turtlebot_serve_several_dynamic_depots(controller):
+    cfg = SimConfig(
+        controller=controller,
+        arena={"size": 10.0},
+        resources={"count": 256, "distribution": "random"},
+        trial={"robots": 8, "duration": 300.0},
+        nests={"count": 4, "layout": "quadrants", "dynamic": True},
+    )
+    sim = Simulation(cfg, [2], record_every=10)
+    (res,) = sim.run(CPFAPolicy())
+    by_nest = res.nest["deposits_by_nest"]
+    assert sum(by_nest) == res.deposited > 0 and sum(1 for d in by_nest if d) >= 2
+    track = sim.trajectory().nest_positions(0)
+    assert np.abs(track[-1] - track[0]).max() > 0.05  # the depots moved
+    # every robot serves the nest it is nearest when it last picked up or gave up: at the end, a
+    # returning robot heads for its own depot
+    rob = sim.robots[0, :8]
+    returning = rob["state"] == S.RETURNING
+    assert np.allclose(rob["hx"][returning], sim.nests["x"][0, rob["home"][returning]])
