@@ -58,6 +58,37 @@ class Arena:
         )
 
 
+class NestIndex:
+    """The nests by cell of side ``clear``: which nests lie within ``clear`` of a point or a box, looking at
+    the cells around it only (a layout of many items around many depots stays O(items))."""
+
+    def __init__(self, nests: np.ndarray, clear: float) -> None:
+        self.nests = np.asarray(nests, dtype=np.float64).reshape(-1, 2)
+        self.clear = float(clear)
+        self.cell = max(self.clear, 1e-9)
+        self.cells: dict[tuple[int, int], list[int]] = {}
+        for k, (x, y) in enumerate(self.nests):
+            self.cells.setdefault((math.floor(x / self.cell), math.floor(y / self.cell)), []).append(k)
+
+    def in_box(self, lo_x: float, lo_y: float, hi_x: float, hi_y: float) -> list[int]:
+        """Nests within ``clear`` of the box (a superset: by cells)."""
+        c = self.cell
+        i0, i1 = math.floor((lo_x - self.clear) / c), math.floor((hi_x + self.clear) / c)
+        j0, j1 = math.floor((lo_y - self.clear) / c), math.floor((hi_y + self.clear) / c)
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > len(self.cells):
+            return [k for ks in self.cells.values() for k in ks]
+        return [k for i in range(i0, i1 + 1) for j in range(j0, j1 + 1) for k in self.cells.get((i, j), ())]
+
+    def blocks(self, x: float, y: float) -> bool:
+        """Whether a point lies within ``clear`` of a nest."""
+        c2 = self.clear * self.clear
+        for k in self.in_box(x, y, x, y):
+            nx, ny = self.nests[k]
+            if (x - nx) ** 2 + (y - ny) ** 2 < c2:
+                return True
+        return False
+
+
 # --- cluster shapes ---------------------------------------------------------------------------------
 
 
@@ -128,18 +159,19 @@ def _fits(
     min_sep: float,
     nest_clear: float,
     forage: float,
-    nests: np.ndarray,
+    nests: NestIndex,
 ) -> bool:
     """Whether cluster ``cand`` keeps min_sep from every placed item (``placed[k]`` inside ``boxes[k]`` =
     lo_x, lo_y, hi_x, hi_y), stays off the nest and inside the forage range.  Only clusters whose box
     meets the candidate's, widened by min_sep, are looked at, so a try costs O(clusters + items nearby)."""
     if np.abs(cand).max() > forage + 1e-12:
         return False
-    for nx, ny in nests:
-        if ((cand[:, 0] - nx) ** 2 + (cand[:, 1] - ny) ** 2).min() < nest_clear * nest_clear:
-            return False
     lo = cand.min(axis=0) - min_sep
     hi = cand.max(axis=0) + min_sep
+    for k in nests.in_box(lo[0], lo[1], hi[0], hi[1]):
+        nx, ny = nests.nests[k]
+        if ((cand[:, 0] - nx) ** 2 + (cand[:, 1] - ny) ** 2).min() < nest_clear * nest_clear:
+            return False
     meets = (boxes[:, 0] <= hi[0]) & (boxes[:, 2] >= lo[0]) & (boxes[:, 1] <= hi[1]) & (boxes[:, 3] >= lo[1])
     for k in np.flatnonzero(meets):
         others = placed[k]
@@ -156,7 +188,7 @@ def _place_clusters(
 ) -> np.ndarray:
     res = cfg.resources
     nest_clear = arena.nest_radius + res.nest_clearance
-    nests = arena.nest_array()
+    nests = NestIndex(arena.nest_array(), nest_clear)
     placed: list[np.ndarray] = []
     boxes = np.empty((len(plan), 4))
     # Larger clusters first: they are the hardest to fit, and rejection sampling fails fastest on them.
@@ -193,7 +225,7 @@ def _place_clusters(
 
 def _random(cfg: SimConfig, arena: Arena, rng: np.random.Generator) -> np.ndarray:
     res = cfg.resources
-    nest_clear = arena.nest_radius + res.nest_clearance
+    nests = NestIndex(arena.nest_array(), arena.nest_radius + res.nest_clearance)
     n = res.count
     pts = np.empty((n, 2))
     # A uniform grid of cells of side min_sep makes the separation test O(1) per candidate.
@@ -210,7 +242,7 @@ def _random(cfg: SimConfig, arena: Arena, rng: np.random.Generator) -> np.ndarra
                 f"{cfg.arena.size:g} m arena (placed {placed})"
             )
         p = rng.uniform(-arena.forage_half, arena.forage_half, size=2)
-        if any(math.hypot(p[0] - nx, p[1] - ny) < nest_clear for nx, ny in arena.nests):
+        if nests.blocks(p[0], p[1]):
             continue
         cx, cy = int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell))
         ok = True
@@ -337,8 +369,10 @@ def nest_start_poses(
     (``box``, the MPFA's start)."""
     n = len(centres)
     out = np.empty((robots, 3))
-    placed: list[np.ndarray] = []
-    gap2 = (2.0 * preset.radius + 0.01) ** 2
+    gap = 2.0 * preset.radius + 0.01
+    gap2 = gap * gap
+    # robots placed so far by cell of side ``gap``: a candidate is compared with the 3 x 3 cells around it
+    cells: dict[tuple[int, int], list[tuple[float, float]]] = {}
     lim = min(arena.wall_half, arena.size / 2) - preset.radius
     for k in range(n):
         lo, hi = robots * k // n, robots * (k + 1) // n
@@ -361,15 +395,18 @@ def nest_start_poses(
                 x, y = rng.uniform(cx - half, cx + half), rng.uniform(cy - half, cy + half)
                 if abs(x) > lim or abs(y) > lim:
                     continue
-                p = np.array([x, y])
-                if placed and (((np.asarray(placed) - p) ** 2).sum(axis=1) < gap2).any():
+                cx_, cy_ = math.floor(x / gap), math.floor(y / gap)
+                near = (
+                    q for dx in (-1, 0, 1) for dy in (-1, 0, 1) for q in cells.get((cx_ + dx, cy_ + dy), ())
+                )
+                if any((qx - x) ** 2 + (qy - y) ** 2 < gap2 for qx, qy in near):
                     continue
                 break
             else:
                 raise LayoutError(
                     f"nests.start_box = {nests_cfg.start_box:g} m cannot hold nest {k}'s {share} robots"
                 )
-            placed.append(p)
+            cells.setdefault((cx_, cy_), []).append((x, y))
             out[i] = (x, y, rng.uniform(-math.pi, math.pi))
     reach = np.abs(out[:, :2]).max() if robots else 0.0
     if reach > min(arena.wall_half, arena.size / 2):
