@@ -63,8 +63,10 @@ def scaling_curve(
             k = trials_for(n, trials)
             seeds = [base_seed + i for i in range(k)]
             t0 = time.perf_counter()
-            results = Simulation([cfg] * k, seeds).run(CPFAPolicy())
-            wall = time.perf_counter() - t0
+            sim = Simulation([cfg] * k, seeds)
+            t1 = time.perf_counter()
+            results = sim.run(CPFAPolicy())
+            wall = time.perf_counter() - t1
             rates = [r.deposited / n / (duration / 60.0) for r in results]
             mean, sd = _mean_sd(rates)
             points.append(
@@ -78,6 +80,7 @@ def scaling_curve(
                     "per_robot_per_min_mean": mean,
                     "per_robot_per_min_sd": sd,
                     "nests_used": [sum(1 for d in r.nest["deposits_by_nest"] if d) for r in results],
+                    "build_s": t1 - t0,
                     "wall_s": wall,
                     "robot_s_per_wall_s": n * k * duration / wall if wall > 0 else None,
                 }
