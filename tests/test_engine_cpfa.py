@@ -270,7 +270,7 @@ def _pher(n: int) -> np.ndarray:
 
 
 def _lay(pher, slot, x, y, t, clock=0):
-    pher[0, slot] = (x, y, t if clock == 0 else math.floor(t), t)
+    pher[0, slot] = (x, y, t if clock == 0 else math.floor(t), t, 0, 1.0)  # on nest 0's list
 
 
 def _reference_weight(t_laid: float, t: float, lambda_d: float) -> float:
@@ -296,12 +296,12 @@ def test_pheromone_lifetime_is_ln1000_over_lambda_d(lambda_d):
     assert P.weight(pher[0, 1], 15.0, lambda_d, 0) == pytest.approx(w, rel=1e-12)
     # At the nest, one pheromone laid at t=5 is counted until its lifetime and gone a tick later.
     dt = 0.1
-    before = P.summary(pher, tr, c, 0, 5.0 + life - dt / 2, 0.0, 0.0)
-    after = P.summary(pher, tr, c, 0, 5.0 + life + dt / 2, 0.0, 0.0)
+    before = P.summary(pher, tr, c, 0, 5.0 + life - dt / 2, 0.0, 0.0, 0)
+    after = P.summary(pher, tr, c, 0, 5.0 + life + dt / 2, 0.0, 0.0, 0)
     assert before[0] == 1 and before[1] == pytest.approx(math.sqrt(5.0)) and before[3:] == (1.0, -2.0)
     assert after[0] == 0 and math.isnan(after[1]) and after[2] == 0.0
-    assert P.roulette(pher, tr, c, 0, 5.0 + life - dt / 2, 0.99) == 1
-    assert P.roulette(pher, tr, c, 0, 5.0 + life + dt / 2, 0.5) == -1
+    assert P.roulette(pher, tr, c, 0, 5.0 + life - dt / 2, 0.99, 0) == 1
+    assert P.roulette(pher, tr, c, 0, 5.0 + life + dt / 2, 0.5, 0) == -1
 
 
 @pytest.mark.parametrize("lambda_d", [0.03, 1.0, 7.5])
@@ -317,7 +317,7 @@ def test_reference_pheromone_clock_stamps_whole_seconds_and_updates_every_half_s
     assert P.weight(pher[0, 0], 5.45, lambda_d, 1) == 1.0  # until the 5.5 s update
     assert P.weight(pher[0, 0], 5.5, lambda_d, 1) == pytest.approx(math.exp(-0.5 * lambda_d))
     # gone at the first update where the weight is <= 0.001
-    gone = [t for t in times if P.summary(pher, tr, c, 0, t, 0.0, 0.0)[0] == 0]
+    gone = [t for t in times if P.summary(pher, tr, c, 0, t, 0.0, 0.0, 0)[0] == 0]
     first_gone = min(gone)
     assert _reference_weight(laid, first_gone, lambda_d) <= 0.001
     assert _reference_weight(laid, first_gone - 0.5, lambda_d) > 0.001
@@ -333,7 +333,7 @@ def test_roulette_picks_in_proportion_to_current_weight():
     w = {s: math.exp(-0.05 * (t - t0)) for s, t0 in laid.items() if math.exp(-0.05 * (t - t0)) > 0.001}
     assert sorted(w) == [0, 2, 3]
     n = 20_000
-    picks = np.array([P.roulette(pher, tr, c, 0, t, (i + 0.5) / n) for i in range(n)])
+    picks = np.array([P.roulette(pher, tr, c, 0, t, (i + 0.5) / n, 0) for i in range(n)])
     total = sum(w.values())
     for slot in range(6):
         assert (picks == slot).mean() == pytest.approx(w.get(slot, 0.0) / total, abs=2 / n)

@@ -73,6 +73,14 @@ def _bound(a):
 
 
 @njit(inline="always", cache=True)
+def _due(t, c, every):
+    # A test made every ``every`` ticks of the trial's clock (on the 0.5 s checks by default: always then).
+    if every <= c.check_every:
+        return True
+    return int(t / c.dt + 0.5) % every == 0
+
+
+@njit(inline="always", cache=True)
 def _step(rob, tr, c, turn):
     h = rob.th + turn
     set_target(rob, tr, c, rob.x + c.step * math.cos(h), rob.y + c.step * math.sin(h))
@@ -126,7 +134,6 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
                 return True  # the action logs, may read pheromones and count an infeasible one
             execute_action(rob, rng, tr, c, pher, nests, b, r, t, ev, ev_n, log)
         return False
-    tick = int(t / c.dt + 0.5)
     if state == DEPARTING:
         dx = rob.tx - rob.x
         dy = rob.ty - rob.y
@@ -134,7 +141,7 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
         if rob.informed == 0:
             if check:
                 # p_s is off while the robot still heads for its nest at start-up
-                away = not (rob.tx == rob.hx and rob.ty == rob.hy) and tick % c.switch_every == 0
+                away = not (rob.tx == rob.hx and rob.ty == rob.hy) and _due(t, c, c.switch_every)
                 if quiet_only and log and away and peek_uniform(rng, b, r) < tr.p_s:
                     return True  # begin_search logs
                 if away and uniform(rng, b, r) < tr.p_s:
@@ -174,7 +181,7 @@ def decide(batch, rb, tr, c, b, r, t, check, quiet_only):
         dy = rob.ty - rob.y
         d2 = dx * dx + dy * dy
         if d2 < SEARCH_REACHED_SQ:
-            test = c.starvation == 0 and tick % c.giveup_every == 0
+            test = c.starvation == 0 and _due(t, c, c.giveup_every)
             if quiet_only and log and test and peek_uniform(rng, b, r) < tr.p_r:
                 return True  # give_up logs
             if test and uniform(rng, b, r) < tr.p_r:
@@ -245,9 +252,16 @@ def logic_parallel(batch, b, t, check, deferred):
     n = batch.trials[b].n_robots
     for r in prange(n):
         deferred[r] = _quiet_apart(batch, b, r, t, check)
+    _deferred_apart(batch, b, t, check, deferred)
+
+
+@njit(**NO_REFS)
+def _deferred_apart(batch, b, t, check, deferred):
+    # The deferred robots' decisions in index order, compiled apart from the parallel function: inlined
+    # into it, numba's parallel transforms lost a random draw of a deferred robot's decision.
     rb = batch.robots[b]
     tr = batch.trials[b]
     c = batch.consts[0]
-    for r in range(n):
+    for r in range(tr.n_robots):
         if deferred[r]:
             decide(batch, rb, tr, c, b, r, t, check, False)

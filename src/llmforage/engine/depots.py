@@ -11,18 +11,20 @@ Dynamic depots (``consts.dynamic``), in the trial's serial code:
 - before each tick's logic (depots_tick, O(nests)): each depot moves towards its target by at most
   ``depot_step``; a depot nobody has reached since ``idle_min`` whole minutes drifts to a uniform point
   within +-``drift`` per axis, redrawn until it lies ``drift_margin`` inside the forage range;
-- after a tick's logic in which robots deposited at it (depot_targets, O(robots + pheromones) per such
-  tick, for all due nests at once): its target becomes the density-weighted centroid of its active
-  pheromones and of its robots' density entries, pulled back ``pullback`` towards the depot, and one more
-  ``pullback`` for every waypoint or fidelity site within ``clearance`` of the target so far (pheromones in
-  slot order, then robots in index order).
+- after the logic of the first 0.5 s check since robots deposited at it (depot_targets, O(robots +
+  pheromones) per such check, for all due nests at once): its target becomes the density-weighted
+  centroid of its active pheromones and of its robots' density entries, pulled back ``pullback`` towards
+  the depot, and one more ``pullback`` for every waypoint or fidelity site within ``clearance`` of the
+  target so far (pheromones in slot order, then robots in index order).
 
 CHOICES where the reference is degenerate or order-dependent: a depot stops at its target (the reference
 jitters by 1 mm around it forever); a centroid target is clamped ``drift_margin`` inside the forage range
 (the reference leaves it unbounded, and robots then spin at an unreachable depot); the target is computed
-after the tick's logic rather than inside the depositor's own step, so it reads every robot's state at one
-instant and is the same whether the logic ran serially or in parallel; each nest's drift draws from a
-stream of its own (the reference uses the loop functions' shared generator).
+after the logic of the next 0.5 s check rather than inside the depositor's own step (at most 0.5 s later,
+in which a depot moves 16 mm), so it reads every robot's state at one instant, is the same whether the
+logic ran serially or in parallel, and costs one pass over the robots per check instead of per deposit;
+each nest's drift draws from a stream of its own (the reference uses the loop functions' shared
+generator).
 """
 
 from __future__ import annotations

@@ -171,7 +171,7 @@ def _logic(batch, b, i, stop_on_request, intra, deferred):
         controller_reference.logic(batch, b, t, check)
     else:
         controller_continuous.logic(batch, b, t, check)
-    if tr.depot_due == 1:
+    if tr.depot_due == 1 and check:
         depot_targets(batch.nests, batch.pher, rb, tr, c, b, t)
     tr.logic_done = 1
     count_deposits(batch.nest_dep, b, i, c, tr.deposited - deposited)
