@@ -11,6 +11,7 @@ import pytest
 
 from llmforage.cli import DEFAULT_PARAMS
 from llmforage.config import PARAM_BOUNDS, CPFAParams, load_params, paper_training_cell
+from llmforage.config.models import SimConfig
 from llmforage.config.named_params import PER_CONFIG_DIR, PROTOCOL_SEEDS, named_params, protocol_params_path
 from llmforage.experiments.runner import run_trials
 from llmforage.policies.cpfa import CPFAPolicy
@@ -64,7 +65,9 @@ def test_protocol_files_are_the_papers_cold_ga(seed):
     assert prov["seed"] == seed and prov["complete"] is True
     assert prov["ga"] == {**GASettings.paper(seed=seed).model_dump(mode="json"), "seed": seed}
     assert prov["ga"]["warm_start"] is False  # a random first population, as the paper's GA
-    assert prov["training"] == toml_ready(paper_training_cell())
+    # the stored cell is the training cell (sections added since it was written take their defaults)
+    assert SimConfig.model_validate(prov["training"]) == paper_training_cell()
+    assert set(prov["training"]) <= set(toml_ready(paper_training_cell()))
     assert len(prov["best_fitness_by_generation"]) == 30
     assert prov["best_fitness"] == prov["best_fitness_by_generation"][-1]
 
@@ -82,7 +85,7 @@ def test_the_shipped_per_config_files_are_one_warm_started_ga_per_paper_cell():
         trained = cells[label].model_copy(
             update={"trial": cells[label].trial.model_copy(update={"duration": 720.0})}
         )
-        assert prov["training"] == toml_ready(trained)
+        assert SimConfig.model_validate(prov["training"]) == trained
     # on the training cell it is the shipped GA: the same settings, seed and cell give the same parameters
     assert load_params(files[paper_training_cell().label()]) == load_params(DEFAULT_PARAMS)
 

@@ -202,10 +202,13 @@ def test_viewer_in_chromium_draws_every_depot_where_it_is_and_its_track(tmp_path
             assert page.evaluate("llmforageViewer.state().frame") == frame
             drawn = np.array(page.evaluate(f"llmforageViewer.nestsAt({frame})"), dtype=float) / 1000
             np.testing.assert_allclose(drawn, track[frame], atol=6e-4)
+            robots = traj.poses[frame, 0, :, :2]
             for k in range(4):
                 centre = page.evaluate(f"llmforageViewer.nestPixel({k})")
                 red = _near(page, centre, disk, nest_red)
-                assert red > 0.5, (frame, k, red)
+                # robots are drawn over the nests: one standing on a depot hides part of it
+                covered = np.hypot(*(robots - track[frame, k]).T).min() < traj.nest_radius + traj.robot_radius
+                assert red > (0.1 if covered else 0.5), (frame, k, red, covered)
         # at the end every depot's track leads back to where it started
         for k in range(4):
             start = page.evaluate(f"llmforageViewer.nestPixel({k}, 0)")
