@@ -457,9 +457,7 @@ class SimConfig(Frozen):
     @model_validator(mode="after")
     def _nests_fit(self) -> SimConfig:
         preset = self.preset
-        half = self.arena.size / 2.0
-        clearance = self.arena.wall_clearance
-        forage = half - preset.radius - (preset.forage_clearance if clearance is None else clearance)
+        forage = self.forage_half
         centres = self.nests.centres(self.arena.size)
         for k, (x, y) in enumerate(centres):
             if abs(x) > forage or abs(y) > forage:
@@ -468,18 +466,24 @@ class SimConfig(Frozen):
                     f"[-{forage:g}, {forage:g}] m of a {self.arena.size:g} m arena"
                 )
         gap = 2.0 * preset.nest_radius
-        if len(centres) > 1:
-            import numpy as np
-
-            pts = np.asarray(centres)
-            d2 = ((pts[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
-            np.fill_diagonal(d2, np.inf)
-            i, j = np.unravel_index(int(np.argmin(d2)), d2.shape)
-            if d2[i, j] < gap * gap:
-                raise ValueError(
-                    f"nests.positions: nests {min(i, j)} and {max(i, j)} overlap (centres "
-                    f"{math.sqrt(d2[i, j]):.3g} m apart; at least 2 x nest radius = {gap:g} m)"
-                )
+        # the closest pair closer than the gap, sweeping the centres by x: only pairs less than the gap
+        # apart in x are compared (not every pair: a grid of depots has thousands of nests)
+        order = sorted(range(len(centres)), key=lambda k: centres[k][0])
+        closest = None
+        for a, i in enumerate(order):
+            for j in order[a + 1 :]:
+                dx = centres[j][0] - centres[i][0]
+                if dx >= gap:
+                    break
+                d2 = dx * dx + (centres[j][1] - centres[i][1]) ** 2
+                if d2 < gap * gap and (closest is None or (d2, min(i, j), max(i, j)) < closest):
+                    closest = (d2, min(i, j), max(i, j))
+        if closest is not None:
+            d2, i, j = closest
+            raise ValueError(
+                f"nests.positions: nests {i} and {j} overlap (centres {math.sqrt(d2):.3g} m apart; at least "
+                f"2 x nest radius = {gap:g} m)"
+            )
         if self.nests.dynamic:
             room = forage - self.nests.depot.drift_margin
             if room <= 0.0:
@@ -508,6 +512,13 @@ class SimConfig(Frozen):
                     f"{period:g} s ({source}), or mechanics.control_rate = {1.0 / self.trial.tick:g} Hz"
                 )
         return self
+
+    @property
+    def forage_half(self) -> float:
+        """Half-width of the forage range, m: items and search targets lie in [-f, f]^2."""
+        clearance = self.arena.wall_clearance
+        clearance = self.preset.forage_clearance if clearance is None else clearance
+        return self.arena.size / 2.0 - self.preset.radius - clearance
 
     @property
     def control_period(self) -> float:

@@ -176,18 +176,21 @@ def mpfa_swarm(
     distribution.  24 robots is the reference's own experiment.  CHOICE: random items by default; a powerlaw
     layout's largest clusters (tens of metres wide for thousands of robots) find no spot clear of a grid of
     depots a few metres apart."""
+    side, items, depots = mpfa_scale(robots)
+    return mpfa_config(variant, distribution, duration, robots=robots, arena=side, items=items, depots=depots)
+
+
+def mpfa_scale(robots: int) -> tuple[float, int, int]:
+    """(arena side in m, items, depots) of ``robots`` robots at the MPFA experiment's density."""
     side = round(10.0 * math.sqrt(robots / (MPFA_ROBOTS_PER_M2 * 100.0)), 3)
     k = max(1, round(math.sqrt(robots / MPFA_ROBOTS_PER_DEPOT)))
-    items = MPFA_ITEMS_PER_ROBOT * robots
-    return mpfa_config(variant, distribution, duration, robots=robots, arena=side, items=items, depots=k * k)
+    return side, MPFA_ITEMS_PER_ROBOT * robots, k * k
 
 
 #: The swarm presets: (robots, arena side in m, random items, depots): dynamic depots at the MPFA's density.
 SWARM_PRESETS: dict[str, tuple[int, float, int, int]] = {
-    name: (robots, round(10.0 * math.sqrt(robots / 24.0), 3), MPFA_ITEMS_PER_ROBOT * robots,
-           max(1, round(math.sqrt(robots / MPFA_ROBOTS_PER_DEPOT))) ** 2)
-    for name, robots in (("swarm-1k", 1_000), ("swarm-10k", 10_000))
-}  # fmt: skip
+    name: (robots, *mpfa_scale(robots)) for name, robots in (("swarm-1k", 1_000), ("swarm-10k", 10_000))
+}
 
 
 def swarm_preset(name: str, duration: float = 1800.0) -> SimConfig:

@@ -194,15 +194,11 @@ class Simulation:
         self.preset = first.preset
         self.controller = first.controller
         self.dt = float(first.trial.tick)
-        control = (
-            first.preset.control_period
-            if first.mechanics.control_rate is None
-            else 1.0 / first.mechanics.control_rate
-        )
-        if first.mechanics.avoidance == "mpfa" and abs(control - self.dt) > 1e-9:
+        # the configuration refuses this too; a copy made with model_copy(update=...) is not validated again
+        if first.mechanics.avoidance == "mpfa" and abs(first.control_period - self.dt) > 1e-9:
             raise ValueError(
                 f"mechanics.avoidance = 'mpfa' counts its delay in controller periods: trial.tick must be "
-                f"the control period {control:g} s"
+                f"the control period {first.control_period:g} s"
             )
         self.check_every = int(round(0.5 / self.dt))
         self.n_ticks = int(round(first.trial.duration / self.dt))
@@ -724,7 +720,7 @@ def make_consts(cfg: SimConfig, dt: float, check_every: int) -> np.ndarray:
     mech = cfg.mechanics
     nests = cfg.nests
     depot = nests.depot
-    q = p.control_period if mech.control_rate is None else 1.0 / mech.control_rate
+    q = cfg.control_period
     # ARGoS steps its physics 10 times per controller tick: a faster controller steps (and lags) finer
     physics_step = p.physics_step if mech.control_rate is None else min(p.physics_step, q / 10.0)
     lag = p.actuation_lag if mech.control_rate is None else min(p.actuation_lag, q / 10.0)

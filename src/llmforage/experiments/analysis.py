@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import statistics
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -35,6 +36,14 @@ BOOTSTRAP = 2000
 BOOTSTRAP_SEED = 20250101
 EXACT_MAX_N = 25
 CURVE_POINTS = 61
+
+
+def mean_sd(values) -> tuple[float, float]:
+    """Mean and sample sd (ddof 1; 0 for one value, nan and nan for none)."""
+    values = [float(v) for v in values]
+    if not values:
+        return math.nan, math.nan
+    return float(statistics.fmean(values)), float(statistics.stdev(values)) if len(values) > 1 else 0.0
 
 
 def time_to_fraction(deposit_times: list[float], items: int, fraction: float) -> float | None:

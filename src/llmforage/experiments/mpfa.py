@@ -14,23 +14,15 @@ import math
 import time
 from typing import Any
 
-import numpy as np
-
 from llmforage.config.presets import MPFA_VARIANTS, mpfa_config, mpfa_reference
 from llmforage.engine.sim import Simulation
+from llmforage.experiments.analysis import mean_sd
 from llmforage.policies.cpfa import CPFAPolicy
 
 VARIANTS = MPFA_VARIANTS
 DISTRIBUTIONS = ("random", "clustered", "powerlaw")
 #: A case's mean passes within this relative distance of the recorded mean.
 TOLERANCE = 0.15
-
-
-def _stats(values: list[float]) -> tuple[float, float]:
-    arr = np.asarray(values, dtype=np.float64)
-    if len(arr) == 0:
-        return math.nan, math.nan
-    return float(arr.mean()), float(arr.std(ddof=1)) if len(arr) > 1 else 0.0
 
 
 def run_case(variant: str, distribution: str, seeds: list[int], duration: float = 2400.0) -> dict[str, Any]:
@@ -64,8 +56,8 @@ def reference_comparison(
             ours = run_case(variant, distribution, seeds, duration)
             reached = [m for m in ours["minutes"] if m is not None]
             recorded = data[variant][distribution]["minutes"]
-            mean, sd = _stats(reached)
-            rec_mean, rec_sd = _stats(recorded)
+            mean, sd = mean_sd(reached)
+            rec_mean, rec_sd = mean_sd(recorded)
             ratio = mean / rec_mean if reached else math.nan
             rows.append(
                 {

@@ -11,22 +11,16 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from llmforage.config.models import draw_seed
 from llmforage.config.presets import MPFA_VARIANTS, mpfa_swarm
 from llmforage.engine.sim import Simulation
+from llmforage.experiments.analysis import mean_sd
 from llmforage.policies.cpfa import CPFAPolicy
 
 DEFAULT_SIZES = (6, 24, 96, 384, 1536, 10_000)
 DEFAULT_DURATION = 600.0
 #: The team size the curve is read against: the reference's own experiment.
 REFERENCE_SIZE = 24
-
-
-def _mean_sd(values: list[float]) -> tuple[float, float]:
-    arr = np.asarray(values, dtype=np.float64)
-    return float(arr.mean()), float(arr.std(ddof=1)) if len(arr) > 1 else 0.0
 
 
 def trials_for(robots: int, trials: int) -> int:
@@ -68,7 +62,7 @@ def scaling_curve(
             results = sim.run(CPFAPolicy())
             wall = time.perf_counter() - t1
             rates = [r.deposited / n / (duration / 60.0) for r in results]
-            mean, sd = _mean_sd(rates)
+            mean, sd = mean_sd(rates)
             points.append(
                 {
                     "robots": n,

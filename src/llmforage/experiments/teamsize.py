@@ -12,7 +12,6 @@ picture is viz.teamsize.
 
 from __future__ import annotations
 
-import statistics
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -21,6 +20,7 @@ from llmforage.config import SimConfig, footbot_example, merge
 from llmforage.engine.profile import aggregate, flatten, trial_profile
 from llmforage.engine.sim import Simulation
 from llmforage.engine.state import NEVER
+from llmforage.experiments.analysis import mean_sd
 from llmforage.experiments.runner import draw_seed, trial_seeds
 from llmforage.policies.cpfa import CPFAPolicy
 from llmforage.world.layout import Arena, start_poses
@@ -64,11 +64,6 @@ def team_size_configs(sizes: Sequence[int], base: SimConfig | None = None, durat
     return configs
 
 
-def _mean_sd(values: Sequence[float]) -> tuple[float, float]:
-    mean = float(statistics.fmean(values))
-    return mean, float(statistics.stdev(values)) if len(values) > 1 else 0.0
-
-
 def team_size_curve(
     sizes: Sequence[int] = DEFAULT_SIZES,
     trials: int = DEFAULT_TRIALS,
@@ -103,8 +98,8 @@ def team_size_curve(
         ]
         profile = aggregate(profiles)
         flat = flatten(profile)
-        mean, sd = _mean_sd(deposits)
-        per_robot_mean, per_robot_sd = _mean_sd([d / n for d in deposits])
+        mean, sd = mean_sd(deposits)
+        per_robot_mean, per_robot_sd = mean_sd([d / n for d in deposits])
         # the start-up release: when each robot reached the nest centre and got its first edge target
         released = [sorted(float(t) for t in sim.robots["first_edge_t"][b, :n] if t != NEVER) for b in rows]
         per_size.append(

@@ -40,8 +40,7 @@ class Arena:
     def from_config(cls, cfg: SimConfig) -> Arena:
         preset = cfg.preset
         half = cfg.arena.size / 2.0
-        clearance = cfg.arena.wall_clearance
-        forage = half - preset.radius - (preset.forage_clearance if clearance is None else clearance)
+        forage = cfg.forage_half
         if forage <= preset.nest_radius + cfg.resources.nest_clearance:
             raise LayoutError(
                 f"arena.size = {cfg.arena.size:g} m leaves no forage range outside the nest "
